@@ -1,0 +1,1 @@
+"""The vehicle process: observers -> controller -> command, one OS process per vehicle."""

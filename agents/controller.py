@@ -1,0 +1,114 @@
+"""The interface between the vehicle process and its controllers.
+
+The process loop stays thin: it decodes messages into an `Observation`, calls
+`Controller.step(obs)` (pure math, numpy in, numpy out) and encodes the `ControlOutput`.
+Controllers are built by `agents.controllers.make_controller` from the resolved scenario.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+
+@dataclass
+class Neighbour:
+    """Latest delivered PathInfo of a neighbour (after loss/latency emulation)."""
+
+    id: int
+    t: float  # sim time the neighbour sent it
+    t_rx: float  # sim time it was delivered here
+    gamma: float
+    gamma_dot: float
+    pose: np.ndarray  # [x, y, psi]
+    u: np.ndarray  # its last command
+    extra: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class TargetReport:
+    """Latest delivered target report."""
+
+    id: int
+    t: float
+    t_rx: float
+    pose: np.ndarray  # [x, y, psi]
+    seq: int
+
+
+@dataclass
+class Observation:
+    """Everything a controller may use at one control step."""
+
+    t: float
+    dt: float
+    tick: int
+    pose: np.ndarray  # measured [x, y, psi]
+    vel: np.ndarray  # measured [v_f, omega] (unicycle) or [vx, vy] (integrator)
+    neighbours: dict[int, Neighbour] = field(default_factory=dict)
+    target: TargetReport | None = None
+    new_target: bool = False  # a target report was delivered since the previous step
+    obstacles: dict[int, np.ndarray] = field(default_factory=dict)  # id -> 4x2 corners
+    new_obstacles: bool = False
+    priorities: dict[int, int] = field(default_factory=dict)
+
+
+@dataclass
+class QPReport:
+    """What a QP controller reports each step (summary.json 'qp', diagnostics)."""
+
+    status: str  # "solved", "infeasible", "fallback", "bypass"
+    solve_us: float
+    active: list[int] = field(default_factory=list)  # neighbour/obstacle ids of active rows
+    active_gamma: list[int] = field(default_factory=list)
+    fallback: bool = False
+
+
+@dataclass
+class ControlOutput:
+    u: np.ndarray  # [v_f, omega] or [ux, uy]
+    gamma: float
+    gamma_dot: float
+    values: dict[str, float] = field(default_factory=dict)  # diagnostics, e.g. path_error
+    qp: QPReport | None = None
+    path_extra: dict[str, float] = field(default_factory=dict)  # sent to neighbours
+
+
+class Controller(Protocol):
+    """A vehicle controller. `step` must return finite numbers; on failure it returns its
+    documented fallback and says so in `qp`."""
+
+    def step(self, obs: Observation) -> ControlOutput: ...
+
+
+def param(params: dict[str, Any], name: str, default: Any, key: str) -> Any:
+    """Read a controller parameter, checking it has the default's type/shape."""
+    from shoal.errors import ScenarioError
+
+    if name not in params:
+        return default
+    val = params[name]
+    if isinstance(default, bool):
+        if not isinstance(val, bool):
+            raise ScenarioError(f"{key}.{name}", "expected true or false")
+        return val
+    if isinstance(default, (int, float)):
+        if isinstance(val, bool) or not isinstance(val, (int, float)) or not np.isfinite(val):
+            raise ScenarioError(f"{key}.{name}", f"expected a number, got {val!r}")
+        return float(val)
+    if isinstance(default, (list, tuple, np.ndarray)):
+        arr = np.asarray(val, dtype=float) if _is_numeric_list(val) else None
+        if arr is None or arr.shape != np.shape(default) or not np.all(np.isfinite(arr)):
+            raise ScenarioError(f"{key}.{name}", f"expected numbers of shape {np.shape(default)}")
+        return arr
+    return val
+
+
+def _is_numeric_list(val: Any) -> bool:
+    try:
+        np.asarray(val, dtype=float)
+        return True
+    except (TypeError, ValueError):
+        return False

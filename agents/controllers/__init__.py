@@ -1,0 +1,31 @@
+"""Controller registry: scenario name -> class. Each class takes (vehicle, scenario) tables."""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from agents.controller import Controller
+from shoal.errors import ScenarioError
+
+# name -> "module:Class"; modules import lazily so a process loads only what it runs.
+CONTROLLERS: dict[str, str] = {
+    "pf": "agents.controllers.pf:PathFollowing",
+}
+
+
+def make_controller(vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> Controller:
+    """Build vehicle `vehicle`'s controller; `key` names its table in errors."""
+    name = vehicle.get("controller", "pf")
+    if name not in CONTROLLERS:
+        raise ScenarioError(f"{key}.controller",
+                            f"unknown controller {name!r} (one of {', '.join(sorted(CONTROLLERS))})")
+    module, cls = CONTROLLERS[name].split(":")
+    return getattr(importlib.import_module(module), cls)(vehicle, scenario, key)
+
+
+def controller_params(vehicle: dict[str, Any], scenario: dict[str, Any]) -> dict[str, Any]:
+    """[controller] defaults overridden by the vehicle's own `params` table."""
+    merged = dict(scenario.get("controller", {}))
+    merged.update(vehicle.get("params", {}))
+    return merged

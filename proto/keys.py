@@ -1,0 +1,107 @@
+"""The key space of one run. Every key a Shoal process uses is built here (docs/protocol.md).
+
+    shoal/<run>/clock                          world -> all      Clock (lockstep tick / realtime time)
+    shoal/<run>/vehicle/<id>/state             world -> agent    VehicleState (measured)
+    shoal/<run>/vehicle/<id>/cmd               agent -> world    Command (tagged with the tick)
+    shoal/<run>/vehicle/<id>/path              agent -> agents   PathInfo (path variable, pose, control)
+    shoal/<run>/vehicle/<id>/diag              agent -> recorder Diagnostics
+    shoal/<run>/target/<id>/state              world -> agents   TargetState (lossy, <= 1 Hz)
+    shoal/<run>/obstacles                      world -> agents   Obstacles (detections)
+    shoal/<run>/supervisor/priorities          supervisor -> agents Priorities
+    shoal/<run>/control                        bridge/launcher -> world FleetControl (pause, stop)
+    shoal/<run>/events                         any -> recorder   Event (log lines for people)
+    shoal/<run>/alive/<role>/<id>              liveliness tokens
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+KEY_CLASSES = (
+    "clock", "state", "cmd", "path", "diag", "target", "obstacles", "priorities", "control",
+    "events", "other",
+)
+
+
+@dataclass(frozen=True)
+class Keys:
+    """Builds the keys of run `run`."""
+
+    run: str
+
+    @property
+    def root(self) -> str:
+        return f"shoal/{self.run}"
+
+    @property
+    def all(self) -> str:
+        return f"shoal/{self.run}/**"
+
+    @property
+    def clock(self) -> str:
+        return f"shoal/{self.run}/clock"
+
+    def state(self, vid: int | str) -> str:
+        return f"shoal/{self.run}/vehicle/{vid}/state"
+
+    def cmd(self, vid: int | str) -> str:
+        return f"shoal/{self.run}/vehicle/{vid}/cmd"
+
+    def path(self, vid: int | str) -> str:
+        return f"shoal/{self.run}/vehicle/{vid}/path"
+
+    def diag(self, vid: int | str) -> str:
+        return f"shoal/{self.run}/vehicle/{vid}/diag"
+
+    def target(self, tid: int | str) -> str:
+        return f"shoal/{self.run}/target/{tid}/state"
+
+    @property
+    def obstacles(self) -> str:
+        return f"shoal/{self.run}/obstacles"
+
+    @property
+    def priorities(self) -> str:
+        return f"shoal/{self.run}/supervisor/priorities"
+
+    @property
+    def control(self) -> str:
+        return f"shoal/{self.run}/control"
+
+    @property
+    def events(self) -> str:
+        return f"shoal/{self.run}/events"
+
+    def alive(self, role: str, ident: int | str = 0) -> str:
+        return f"shoal/{self.run}/alive/{role}/{ident}"
+
+    @property
+    def alive_all(self) -> str:
+        return f"shoal/{self.run}/alive/**"
+
+
+def key_class(key: str) -> str:
+    """The class of a key, for counting messages by kind ('state', 'cmd', 'path', ...)."""
+    parts = key.split("/")
+    if len(parts) < 3:
+        return "other"
+    rest = parts[2:]
+    if rest[0] in ("vehicle", "target") and len(rest) >= 3:
+        kind = rest[2]
+        if rest[0] == "target":
+            return "target"
+        return kind if kind in KEY_CLASSES else "other"
+    if rest[0] == "supervisor":
+        return "priorities"
+    return rest[0] if rest[0] in KEY_CLASSES else "other"
+
+
+def vehicle_id_of(key: str) -> int | None:
+    """The vehicle id in `shoal/<run>/vehicle/<id>/...`, or None."""
+    parts = key.split("/")
+    if len(parts) >= 4 and parts[2] in ("vehicle", "target"):
+        try:
+            return int(parts[3])
+        except ValueError:
+            return None
+    return None

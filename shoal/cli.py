@@ -1,0 +1,49 @@
+"""`shoal` command line. Each subcommand lives in shoal/commands/<name>.py with
+`register(subparsers)` that adds its parser and sets `func(args) -> int`."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from shoal.errors import ShoalError
+
+COMMANDS = (
+    "run", "world", "agent", "supervisor", "recorder", "router", "bridge",
+    "analyze", "simulate", "compare", "plot", "report", "faults", "recover",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="shoal", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        try:
+            module = importlib.import_module(f"shoal.commands.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"shoal.commands.{name}":
+                continue  # command not built yet
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except ShoalError as exc:
+        print(f"shoal {args.command}: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print(f"shoal {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""One module per `shoal` subcommand; see shoal/cli.py."""

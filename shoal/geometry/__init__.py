@@ -1,0 +1,1 @@
+"""Pure geometry: paths (lines, circles, B-splines), ellipses and distances."""
