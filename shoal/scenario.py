@@ -45,6 +45,12 @@ SECTIONS: dict[str, dict[str, Any]] = {
     },
     "network": {
         "path_rate": 1.0,  # Hz of PathInfo messages between vehicles
+        # Loss/latency emulation per link (shoal/net/links.py, docs/mpf.md); validated by
+        # shoal.net.links_from_scenario, since a dict default is not type-checked here.
+        "loss": {"model": "none"},  # none | bernoulli | gilbert_elliott | distance
+        "latency": 0.0,  # s added to every message
+        "jitter": 0.0,  # s, extra delay uniform in [0, jitter]
+        "overrides": [],  # [{start, end, links, loss, latency, jitter}] by send time
     },
     "supervisor": {
         "rate": 1.0,  # Hz of the priority vector
