@@ -58,6 +58,9 @@ SECTIONS: dict[str, dict[str, Any]] = {
     "recorder": {
         "foxglove": True,
     },
+    "cpf": {  # safe cooperative path following, thesis sec. 4.3 (docs/cpf.md)
+        "safety_distance": 1.0,  # D_s, m (thesis: unstated)
+    },
 }
 TOP_LEVEL: dict[str, Any] = {"name": "", "description": "", "priorities": True}
 LISTS = ("vehicles", "targets", "obstacles", "lanes", "faults")

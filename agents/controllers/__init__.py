@@ -14,6 +14,7 @@ CONTROLLERS: dict[str, str] = {
     "nominal": "agents.controllers.mpf:NominalMPF",
     "fosm": "agents.controllers.mpf:RmpfFosm",
     "fosm-do": "agents.controllers.mpf:RmpfFosmDo",
+    "cpf": "agents.controllers.cpf:CooperativePathFollowing",
 }
 
 

@@ -1,0 +1,150 @@
+"""CPF controller "cpf": safe cooperative path following of an integrator (thesis sec. 4.3).
+
+Each step: the outer cooperative QP (4.29)/(4.34) gives the path-variable rate theta_i, the inner
+safe PF QP (4.26)/(4.33) the velocity command u_i (`shoal.control.cpf`). Neighbour estimates
+(Assumptions 6-7) come from the delivered PathInfo messages, predicted to the current time with
+the neighbour's last rates: gamma_hat_j += gamma_dot_j age, x_hat_j += u_j age. Neighbour paths
+come from the scenario (every vehicle's `path` table); a neighbour whose path is unknown is
+described by its `extra` virtual point (xd, yd, tx, ty) if sent, else left out of the outer QP.
+
+Priorities: `obs.priorities` (from the supervisor) if any, else the desired priorities of the
+scenario (vehicle key `priority`, default: the vehicle id; larger = higher). With scenario
+`priorities = false` no gating: the ungated QPs (4.26), (4.29) with every neighbour.
+
+Config ([controller] or the vehicle's params): v_d, p1, alpha1, beta1, p2, alpha2, beta2,
+active_tol, reciprocal; [cpf] safety_distance (D_s, shared by the fleet); world.u_max bounds u.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from agents.controller import ControlOutput, Neighbour, Observation, QPReport, param
+from agents.controllers import controller_params
+from shoal.control.cpf import (
+    CpfGains,
+    NeighbourEstimate,
+    cooperative_rate,
+    higher_priority,
+    safe_pf_command,
+)
+from shoal.errors import ScenarioError
+from shoal.geometry.paths import Path, path_from_table
+
+DEFAULT_SAFETY_DISTANCE = 1.0  # m, D_s when the scenario has no [cpf] table (thesis: unstated)
+
+
+def desired_priorities(scenario: dict[str, Any]) -> dict[int, int]:
+    """Vehicle id -> desired priority (key `priority`, default the id); must be distinct."""
+    out: dict[int, int] = {}
+    for i, v in enumerate(scenario["vehicles"]):
+        prio = v.get("priority", v["id"])
+        if isinstance(prio, bool) or not isinstance(prio, int):
+            raise ScenarioError(f"vehicles[{i}].priority", f"expected an integer, got {prio!r}")
+        if prio in out.values():
+            raise ScenarioError(f"vehicles[{i}].priority",
+                                f"priority {prio} is used twice (priorities must be distinct)")
+        out[v["id"]] = prio
+    return out
+
+
+class CooperativePathFollowing:
+    def __init__(self, vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> None:
+        p = controller_params(vehicle, scenario)
+        pk = f"{key}.params"
+        if vehicle.get("model") != "integrator":
+            raise ScenarioError(f"{key}.model", "controller 'cpf' needs model = 'integrator'")
+        d = CpfGains()
+        d_s = float(scenario.get("cpf", {}).get("safety_distance", DEFAULT_SAFETY_DISTANCE))
+        if not d_s > 0:
+            raise ScenarioError("cpf.safety_distance", "must be positive")
+        self.gains = CpfGains(
+            safety_distance=d_s,
+            v_d=param(p, "v_d", d.v_d, pk),
+            p1=self._positive(p, "p1", d.p1, pk), alpha1=self._positive(p, "alpha1", d.alpha1, pk),
+            beta1=self._positive(p, "beta1", d.beta1, pk), p2=self._positive(p, "p2", d.p2, pk),
+            alpha2=self._positive(p, "alpha2", d.alpha2, pk),
+            beta2=self._positive(p, "beta2", d.beta2, pk),
+            u_max=float(scenario.get("world", {}).get("u_max", d.u_max)),
+            active_tol=self._positive(p, "active_tol", d.active_tol, pk),
+            reciprocal=param(p, "reciprocal", d.reciprocal, pk),
+        )
+        if "path" not in vehicle:
+            raise ScenarioError(f"{key}.path", "required by controller 'cpf'")
+        self.id = int(vehicle["id"])
+        self.paths: dict[int, Path] = {}
+        for i, v in enumerate(scenario["vehicles"]):
+            if "path" in v:
+                self.paths[int(v["id"])] = path_from_table(v["path"], f"vehicles[{i}].path")
+        self.path = self.paths[self.id]
+        self.desired = desired_priorities(scenario)
+        self.gated = bool(scenario.get("priorities", True))
+        self.gamma = float(vehicle.get("gamma0", 0.0))
+
+    @staticmethod
+    def _positive(p: dict[str, Any], name: str, default: float, pk: str) -> float:
+        val = param(p, name, default, pk)
+        if not val > 0:
+            raise ScenarioError(f"{pk}.{name}", "must be positive")
+        return val
+
+    def _estimate(self, n: Neighbour, t: float) -> tuple[NeighbourEstimate | None, float]:
+        age = max(t - n.t, 0.0)
+        gamma = n.gamma + n.gamma_dot * age
+        u = np.asarray(n.u, float)[:2]
+        x = np.asarray(n.pose, float)[:2] + u * age
+        if n.id in self.paths:
+            x_d, grad = self.paths[n.id].point(gamma), self.paths[n.id].tangent(gamma)
+        elif all(k in n.extra for k in ("xd", "yd", "tx", "ty")):
+            grad = np.array([n.extra["tx"], n.extra["ty"]])
+            x_d = np.array([n.extra["xd"], n.extra["yd"]]) + grad * n.gamma_dot * age
+        else:
+            return None, gamma
+        return NeighbourEstimate(n.id, x, u, gamma, float(n.gamma_dot), x_d, grad), gamma
+
+    def step(self, obs: Observation) -> ControlOutput:
+        x = np.asarray(obs.pose, float)[:2]
+        x_d, grad = self.path.point(self.gamma), self.path.tangent(self.gamma)
+        priorities = obs.priorities or self.desired
+        if self.gated:
+            kept = set(higher_priority(self.id, priorities, obs.neighbours))
+        else:
+            kept = set(obs.neighbours)
+        outer_nb, inner_nb, gammas, dists = [], [], [], []
+        for j in sorted(obs.neighbours):
+            est, gamma_j = self._estimate(obs.neighbours[j], obs.t)
+            gammas.append(gamma_j)
+            x_j = np.asarray(obs.neighbours[j].pose, float)[:2]
+            dists.append(float(np.hypot(*(x - x_j))))
+            if j not in kept or est is None:
+                continue
+            # j also implements the barrier toward i unless it has the higher known priority
+            est.mutual = not self.gated or self.id not in priorities or j not in priorities
+            outer_nb.append(est)
+            inner_nb.append(est)
+        outer = cooperative_rate(self.gamma, x_d, grad, outer_nb, self.gains)
+        theta = float(outer.value)
+        inner = safe_pf_command(x, x_d, grad, theta, inner_nb, self.gains)
+        failed = [r.status for r in (outer, inner) if r.status != "solved"]
+        report = QPReport(status=failed[0] if failed else "solved",
+                          solve_us=outer.solve_us + inner.solve_us,
+                          active=inner.active, active_gamma=outer.active,
+                          fallback=outer.fallback or inner.fallback)
+        values = {
+            "gamma": self.gamma, "gamma_dot": theta, "path_speed": theta,
+            "path_error": float(np.hypot(*(x - x_d))),
+            "consensus_error": max((abs(self.gamma - g) for g in gammas), default=0.0),
+            "mu": outer.slack, "delta": inner.slack,
+            "priority": float(priorities.get(self.id, self.desired[self.id])),
+            "n_active": float(len(inner.active)), "n_active_gamma": float(len(outer.active)),
+        }
+        if dists:
+            values["min_distance"] = min(dists)
+        out = ControlOutput(u=np.asarray(inner.value, float).copy(), gamma=self.gamma,
+                            gamma_dot=theta, values=values, qp=report,
+                            path_extra={"xd": float(x_d[0]), "yd": float(x_d[1]),
+                                        "tx": float(grad[0]), "ty": float(grad[1])})
+        self.gamma += theta * obs.dt
+        return out

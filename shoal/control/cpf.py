@@ -1,0 +1,205 @@
+"""Safe cooperative path following (CPF) of single integrators, thesis sec. 4.3 (4.24)-(4.34).
+
+Pure math: numpy in, numpy out. Vehicle i: x_i_dot = u_i in R^2, path x_di(gamma_i) (arc length),
+gamma_i_dot = theta_i (the outer-loop command, vartheta in the thesis). Two QPs in cascade
+(Fig. 4.12), both solved with `shoal.control.qp.solve_qp`:
+
+Outer cooperative QP (4.29)-(4.30), variables z = [theta_i, mu]:
+    min (theta_i - v_d)^2 + p2 mu^2
+    row 0 (CLF, if any neighbour is kept):
+        Vc_dot + alpha2 Vc <= mu,  Vc = sum_j (gamma_i - gamma_hat_j)^2              (4.28)
+        Vc_dot = sum_j 2 (gamma_i - gamma_hat_j)(theta_i - theta_hat_j)
+    rows 1.. (one per kept neighbour j, in the order given):
+        C_gamma_ij = n^T (grad x_di theta_i - grad x_dj theta_hat_j)
+                     + beta2 (|x_di - x_dj| - D_s) >= 0,  n = (x_di - x_dj)/|x_di - x_dj|   (4.30)
+
+Inner safe PF QP (4.26)-(4.27), variables z = [u_x, u_y, delta], optional |u_k| <= u_max:
+    min |u_i|^2 + p1 delta^2
+    row 0 (CLF): V_dot + alpha1 V <= delta,  V = 1/2 |e_i|^2, e_i = x_i - x_di(gamma_i),
+        V_dot = e_i^T u_i - e_i^T grad x_di theta_i                                     (4.26)
+    rows 1.. : C_ij = n^T (u_i - u_hat_j) + beta1 (|x_i - x_hat_j| - D_s) >= 0,
+        n = (x_i - x_hat_j)/|x_i - x_hat_j|                                           (4.24)-(4.27)
+
+Priority gating (4.32)-(4.34): the caller passes only the neighbours that vehicle i keeps; with
+priorities those are the ones of higher priority (`higher_priority`), without (the ungated QPs
+(4.26), (4.29)) all of them. The same set is used for the consensus sum and for the barriers.
+
+Mutual pairs (both vehicles implement the barrier: the ungated QPs) [ours]: solved at the same
+time, each vehicle only knows the other's PREVIOUS command, and (4.27)/(4.30) then form an
+algebraic loop theta_i = K - theta_hat_j whose discrete iteration has eigenvalue -1: the rates
+chatter between +v_d and -v_d at the deadlock, and both vehicles advance on the same step, each
+counting on the other's retreat (measured: virtual points 0.5 % inside D_s). With
+`reciprocal` (default) a mutual pair shares the barrier instead, each vehicle taking half,
+without the estimate (reciprocal barrier certificates):
+    n^T grad x_di theta_i >= -beta2/2 (|x_di - x_dj| - D_s),   n^T u_i >= -beta1/2 (h_ij);
+the two rows add up to h_dot >= -beta h. One-sided pairs (gated, (4.33)-(4.34)) keep the thesis
+rows with the estimates.
+
+A barrier row is reported active when C (the row's value minus its bound) is <= `active_tol` at
+the solution (the thesis states no tolerance).
+
+Fallbacks (documented safe commands): if the outer QP has no solution, theta_i = 0 (the virtual
+point holds still); if the inner QP has none, u_i = 0 (the vehicle stops). Both are reported
+(`status` != "solved", `fallback` = True).
+
+Note on the cost ||u_i||^2 of (4.26): with no feed-forward term the vehicle trails its virtual
+point; on a straight path at speed theta the steady lag is L = (2 theta / (p1 alpha1))^(1/3).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from shoal.control.qp import solve_qp
+
+
+@dataclass(frozen=True)
+class CpfGains:
+    """Gains of both QPs. The thesis states none of them (sec. 4.3.5); defaults are ours."""
+
+    safety_distance: float = 1.0  # D_s, m
+    v_d: float = 2.0  # desired path speed, m/s (sec. 4.3.5)
+    p1: float = 100.0  # inner CLF slack weight
+    alpha1: float = 10.0  # inner CLF rate, 1/s (alpha-bar_1)
+    beta1: float = 2.0  # inner CBF rate, 1/s
+    p2: float = 100.0  # outer CLF slack weight
+    alpha2: float = 2.0  # consensus CLF rate, 1/s (alpha-bar_2)
+    beta2: float = 2.0  # outer (virtual point) CBF rate, 1/s
+    u_max: float = float("inf")  # per-axis speed bound in the inner QP, m/s
+    active_tol: float = 1e-4  # |C| below which a barrier row counts as active, m/s
+    reciprocal: bool = True  # mutual pairs share the barrier (see the module docstring)
+
+
+@dataclass
+class NeighbourEstimate:
+    """What vehicle i knows of neighbour j (Assumptions 6 and 7)."""
+
+    id: int
+    x: np.ndarray  # x_hat_j, position
+    u: np.ndarray  # u_hat_j, velocity command
+    gamma: float  # gamma_hat_j
+    theta: float  # theta_hat_j = gamma_hat_j_dot
+    x_d: np.ndarray  # x_dj(gamma_hat_j), its virtual point
+    grad: np.ndarray  # grad x_dj(gamma_hat_j), its path tangent
+    mutual: bool = False  # j also implements the barrier toward i (ungated pair)
+
+
+@dataclass
+class CpfSolution:
+    """Result of one QP: `value` is theta_i (outer) or u_i (inner)."""
+
+    value: np.ndarray
+    slack: float  # mu (outer) or delta (inner); 0 on fallback
+    status: str  # solve_qp status
+    solve_us: float
+    active: list[int] = field(default_factory=list)  # neighbour ids with active barrier rows
+    barrier: dict[int, float] = field(default_factory=dict)  # C_ij or C_gamma_ij per id
+    fallback: bool = False
+
+
+def higher_priority(own_id: int, priorities: Mapping[int, int],
+                    neighbour_ids: Iterable[int]) -> list[int]:
+    """Neighbours vehicle `own_id` keeps under (4.32)-(4.34): those of higher priority. A
+    neighbour whose priority is unknown is kept (conservative); if vehicle i's own priority is
+    unknown, all are kept."""
+    ids = sorted(neighbour_ids)
+    if own_id not in priorities:
+        return ids
+    mine = priorities[own_id]
+    return [j for j in ids if j not in priorities or priorities[j] > mine]
+
+
+def _unit(v: np.ndarray, fallback: np.ndarray) -> tuple[np.ndarray, float]:
+    d = float(np.hypot(*v))
+    if d > 1e-12:
+        return v / d, d
+    f = float(np.hypot(*fallback))
+    return (fallback / f if f > 1e-12 else np.array([1.0, 0.0])), 0.0
+
+
+def consensus_clf(gamma: float, neighbours: Sequence[NeighbourEstimate]) -> float:
+    """V_ci = sum_j (gamma_i - gamma_hat_j)^2 over the kept neighbours (4.28)/(4.32)."""
+    return float(sum((gamma - n.gamma) ** 2 for n in neighbours))
+
+
+def cooperative_rate(gamma: float, x_d: np.ndarray, grad: np.ndarray,
+                     neighbours: Sequence[NeighbourEstimate], gains: CpfGains) -> CpfSolution:
+    """Outer cooperative QP (4.29)-(4.30) (or (4.34) when `neighbours` is the gated set):
+    the path-variable rate theta_i."""
+    rows, lo, hi, ids, offsets = [], [], [], [], []
+    if neighbours:
+        # (4.28) Vc_dot + alpha2 Vc <= mu  ->  a theta - mu <= b - alpha2 Vc
+        a = 2.0 * sum(gamma - n.gamma for n in neighbours)
+        b = 2.0 * sum((gamma - n.gamma) * n.theta for n in neighbours)
+        rows.append([a, -1.0])
+        lo.append(-np.inf)
+        hi.append(b - gains.alpha2 * consensus_clf(gamma, neighbours))
+    for n in neighbours:
+        # (4.30) n^T grad_i theta >= n^T grad_j theta_hat_j - beta2 (|x_di - x_dj| - D_s)
+        nrm, d = _unit(x_d - n.x_d, grad - n.grad)
+        if n.mutual and gains.reciprocal:
+            rhs = -0.5 * gains.beta2 * (d - gains.safety_distance)
+        else:
+            rhs = float(nrm @ n.grad) * n.theta - gains.beta2 * (d - gains.safety_distance)
+        rows.append([float(nrm @ grad), 0.0])
+        lo.append(rhs)
+        hi.append(np.inf)
+        ids.append(n.id)
+        offsets.append(rhs)
+    P = np.diag([2.0, 2.0 * gains.p2])
+    c = np.array([-2.0 * gains.v_d, 0.0])
+    res = _solve(P, c, rows, lo, hi)
+    if res.x is None:
+        return CpfSolution(np.array(0.0), 0.0, res.status, res.solve_us, fallback=True)
+    theta = float(res.x[0])
+    first = 1 if neighbours else 0
+    barrier = {j: float(rows[first + k][0] * theta - offsets[k]) for k, j in enumerate(ids)}
+    return CpfSolution(np.array(theta), float(res.x[1]), res.status, res.solve_us,
+                       _active(barrier, gains), barrier)
+
+
+def safe_pf_command(x: np.ndarray, x_d: np.ndarray, grad: np.ndarray, theta: float,
+                    neighbours: Sequence[NeighbourEstimate], gains: CpfGains) -> CpfSolution:
+    """Inner safe PF QP (4.26)-(4.27) (or (4.33) when `neighbours` is the gated set): the
+    velocity command u_i."""
+    e = np.asarray(x, float) - x_d
+    # (4.26) e^T u - delta <= e^T grad theta - alpha1 V,  V = 1/2 |e|^2
+    rows = [[e[0], e[1], -1.0]]
+    lo, hi = [-np.inf], [float(e @ grad) * theta - gains.alpha1 * 0.5 * float(e @ e)]
+    ids, offsets = [], []
+    for n in neighbours:
+        # (4.27) n^T u >= n^T u_hat_j - beta1 (|x_i - x_hat_j| - D_s)
+        nrm, d = _unit(x - n.x, x_d - n.x_d)
+        if n.mutual and gains.reciprocal:
+            rhs = -0.5 * gains.beta1 * (d - gains.safety_distance)
+        else:
+            rhs = float(nrm @ n.u) - gains.beta1 * (d - gains.safety_distance)
+        rows.append([nrm[0], nrm[1], 0.0])
+        lo.append(rhs)
+        hi.append(np.inf)
+        ids.append(n.id)
+        offsets.append(rhs)
+    P = np.diag([2.0, 2.0, 2.0 * gains.p1])
+    bound = np.array([gains.u_max, gains.u_max, np.inf])
+    res = _solve(P, np.zeros(3), rows, lo, hi, -bound, bound)
+    if res.x is None:
+        return CpfSolution(np.zeros(2), 0.0, res.status, res.solve_us, fallback=True)
+    u = res.x[:2]
+    barrier = {j: float(np.dot(rows[1 + k][:2], u) - offsets[k]) for k, j in enumerate(ids)}
+    return CpfSolution(u, float(res.x[2]), res.status, res.solve_us, _active(barrier, gains),
+                       barrier)
+
+
+def _active(barrier: dict[int, float], gains: CpfGains) -> list[int]:
+    return sorted(j for j, c in barrier.items() if c <= gains.active_tol)
+
+
+def _solve(P: np.ndarray, c: np.ndarray, rows: list, lo: list, hi: list,
+           x_l: np.ndarray | None = None, x_u: np.ndarray | None = None):
+    if rows:
+        return solve_qp(P, c, np.array(rows, float), h_u=np.array(hi, float),
+                        h_l=np.array(lo, float), x_l=x_l, x_u=x_u)
+    return solve_qp(P, c, x_l=x_l, x_u=x_u)
