@@ -1,0 +1,206 @@
+"""The bridge process logic: fleet messages in (Zenoh), MAVLink out (one socket per system).
+
+Subscription callbacks only decode and fold messages into per-system `Track`s; a wall-time
+loop sends HEARTBEAT at 1 Hz and telemetry at `rate` Hz per system, and polls every socket for
+what the ground station sends back (never blocking). The bridge only reads fleet traffic and
+publishes FleetControl on a ground-station command, so a dead or slow bridge never holds the
+fleet.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from pymavlink import mavutil
+
+from proto import DecodeError, Event, FleetControl, Keys, decode, encode
+from proto.keys import vehicle_id_of
+from shoal.mavlink.commands import command_ack, command_result
+from shoal.mavlink.geo import Origin
+from shoal.mavlink.systems import COMPONENT, System
+from shoal.mavlink.telemetry import Track, heartbeat, system_status, telemetry, update
+from shoal.transport import Bus
+
+log = logging.getLogger(__name__)
+mav = mavutil.mavlink
+
+HEARTBEAT_S = 1.0
+POLL_S = 0.02  # wall s between polls of the ground-station sockets
+MAX_READ = 64  # messages read per socket per poll
+DUPLICATE_S = 1.0  # a ground station on a UDP server link sends each message to every socket
+
+
+class MavlinkBridge:
+    """Bridges one run to a MAVLink endpoint (`out_url`, a pymavlink connection string)."""
+
+    def __init__(self, bus: Bus, run: str, systems: list[System], out_url: str,
+                 origin: Origin, rate: float = 5.0,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        if not rate > 0:
+            raise ValueError("rate must be positive")
+        self.bus, self.keys, self.systems = bus, Keys(run), systems
+        self.origin, self.period, self.clock = origin, 1.0 / rate, clock
+        self.tracks: dict[int, Track] = {s.sysid: Track() for s in systems}
+        self.errors: dict[int, int] = {s.sysid: 0 for s in systems}
+        self._vehicle = {s.ident: s.sysid for s in systems if s.kind == "vehicle"}
+        self._target = {s.ident: s.sysid for s in systems if s.kind == "target"}
+        self._ours = {s.sysid for s in systems}
+        self.paused = False
+        self.stopped = threading.Event()
+        self.commands_handled = 0
+        self._recent: dict[tuple, float] = {}  # command identity -> wall time first seen
+        self._lock = threading.Lock()
+        self.conns: dict[int, Any] = {
+            s.sysid: mavutil.mavlink_connection(out_url, source_system=s.sysid,
+                                                source_component=COMPONENT)
+            for s in systems}
+
+    # -- fleet side (Zenoh callbacks) ---------------------------------------------------
+    def start(self) -> None:
+        root = self.keys.root
+        for kind in ("state", "diag", "path", "cmd"):
+            self.bus.subscribe(f"{root}/vehicle/*/{kind}", self._on_vehicle)
+        self.bus.subscribe(f"{root}/target/*/state", self._on_target)
+        self.bus.subscribe(self.keys.control, self._on_control)
+        self.bus.watch_alive(self.keys.alive("agent", "*"), self._on_alive)
+        self.bus.token(self.keys.alive("bridge", "mavlink"))
+
+    def _fold(self, sysid: int | None, payload: bytes) -> None:
+        if sysid is None:
+            return
+        try:
+            msg = decode(payload)
+        except DecodeError:
+            with self._lock:
+                self.errors[sysid] += 1
+            return
+        with self._lock:
+            update(self.tracks[sysid], msg, self.clock())
+
+    def _on_vehicle(self, key: str, payload: bytes) -> None:
+        self._fold(self._vehicle.get(vehicle_id_of(key) or -1), payload)
+
+    def _on_target(self, key: str, payload: bytes) -> None:
+        self._fold(self._target.get(vehicle_id_of(key) or -1), payload)
+
+    def _on_control(self, key: str, payload: bytes) -> None:
+        try:
+            msg = decode(payload, FleetControl)
+        except DecodeError:
+            return
+        if msg.action in ("pause", "resume"):
+            self.paused = msg.action == "pause"
+        elif msg.action == "stop":
+            self.stopped.set()
+
+    def _on_alive(self, key: str, alive: bool) -> None:
+        try:
+            sysid = self._vehicle.get(int(key.rsplit("/", 1)[1]))
+        except ValueError:
+            return
+        if sysid is not None:
+            with self._lock:
+                self.tracks[sysid].agent_alive = alive
+
+    # -- MAVLink side -------------------------------------------------------------------
+    def send_heartbeats(self) -> None:
+        now = self.clock()
+        with self._lock:
+            beats = [(s.sysid, heartbeat(s, system_status(s, self.tracks[s.sysid], now,
+                                                          self.paused)))
+                     for s in self.systems]
+        for sysid, msg in beats:
+            self._send(sysid, msg)
+
+    def send_telemetry(self) -> None:
+        with self._lock:
+            batches = [(s.sysid, telemetry(s, self.tracks[s.sysid], self.origin,
+                                           self.errors[s.sysid])) for s in self.systems]
+        for sysid, msgs in batches:
+            for msg in msgs:
+                self._send(sysid, msg)
+
+    def _send(self, sysid: int, msg: Any) -> None:
+        try:
+            self.conns[sysid].mav.send(msg)
+        except OSError as exc:  # nobody listening yet (ICMP refusals) or network down
+            log.debug("send from system %d: %s", sysid, exc)
+
+    def poll(self) -> int:
+        """Read whatever the ground station sent to any socket; returns messages read."""
+        count = 0
+        for conn in self.conns.values():
+            for _ in range(MAX_READ):
+                try:
+                    msg = conn.recv_msg()
+                except OSError:
+                    break
+                if msg is None:
+                    break
+                count += 1
+                self._handle(msg)
+        return count
+
+    def _handle(self, msg: Any) -> None:
+        if msg.get_srcSystem() in self._ours:
+            return  # our own traffic, echoed by a router
+        kind = msg.get_type()
+        if kind not in ("COMMAND_LONG", "COMMAND_INT"):
+            return  # heartbeats, parameter and FTP requests...: tolerated, ignored
+        target = msg.target_system
+        if target != 0 and target not in self._ours:
+            return  # for another vehicle on the same link
+        if self._duplicate(msg):
+            return
+        result, action = command_result(msg.command, msg.param1)
+        if action is not None:
+            self.paused = action == "pause"
+            self.bus.publish(self.keys.control,
+                             encode(FleetControl(action=action, source="mavlink")))
+            with self._lock:
+                t = max(tr.t for tr in self.tracks.values()) if self.tracks else 0.0
+            self.bus.publish(self.keys.events, encode(Event(
+                t=t, level="info", source="bridge",
+                text=f"{action} requested by MAVLink system {msg.get_srcSystem()}")))
+        self.commands_handled += 1
+        sysid = target if target != 0 else self.systems[0].sysid
+        self._send(sysid, command_ack(msg.command, result, msg.get_srcSystem(),
+                                      msg.get_srcComponent()))
+
+    def _duplicate(self, msg: Any) -> bool:
+        """The same command (sender, sequence number, content) seen on another socket."""
+        now = self.clock()
+        self._recent = {k: t for k, t in self._recent.items() if now - t < DUPLICATE_S}
+        ident = (msg.get_srcSystem(), msg.get_srcComponent(), msg.get_seq(),
+                 bytes(msg.get_msgbuf()[10:]))
+        if ident in self._recent:
+            return True
+        self._recent[ident] = now
+        return False
+
+    def run(self, stop: threading.Event) -> None:
+        """Loop on wall time until `stop` or a fleet 'stop' is seen."""
+        next_beat = next_telemetry = self.clock()
+        while not stop.is_set() and not self.stopped.is_set():
+            now = self.clock()
+            if now >= next_beat:
+                self.send_heartbeats()
+                next_beat = max(next_beat + HEARTBEAT_S, now)
+            if now >= next_telemetry:
+                self.send_telemetry()
+                next_telemetry = max(next_telemetry + self.period, now)
+            self.poll()
+            wait = min(next_beat, next_telemetry, self.clock() + POLL_S) - self.clock()
+            if wait > 0:
+                stop.wait(wait)
+
+    def close(self) -> None:
+        for conn in self.conns.values():
+            try:
+                conn.close()
+            except OSError:
+                pass
