@@ -1,0 +1,171 @@
+"""A real ground station (MAVProxy, headless) against the `shoal bridge mavlink` process.
+
+The fleet is faked by this test: a Zenoh peer publishing VehicleState of 3 vehicles and a
+TargetState on known trajectories. MAVProxy must detect every system with its sysid and type,
+its telemetry log must hold the published positions to 1 m, and MAV_CMD_DO_PAUSE_CONTINUE sent
+by a pymavlink client through MAVProxy must reach the fleet as FleetControl pause/resume.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+import shoal.mavlink  # noqa: F401  (MAVLink 2 before pymavlink)
+from proto import FleetControl, Keys, TargetState, VehicleState, decode, encode
+from shoal.mavlink.geo import DEFAULT_ORIGIN, local_from_geodetic
+from shoal.transport import ZenohBus, ZenohOptions, free_port
+
+from pymavlink import mavutil  # isort: skip
+
+mav = mavutil.mavlink
+MAVPROXY = Path(sys.executable).parent / "mavproxy.py"
+INSTALL = "pip install pymavlink pyserial && pip install --no-deps MAVProxy"
+pytestmark = [pytest.mark.e2e,
+              pytest.mark.skipif(not MAVPROXY.exists(), reason=f"MAVProxy missing: {INSTALL}")]
+
+SCENARIO = """
+name = "gcs"
+[run]
+duration = 60.0
+[controller]
+name = "pf"
+[[vehicles]]
+id = 1
+type = "auv"
+start = [0.0, 0.0, 0.0]
+path = { kind = "circle", center = [0.0, 0.0], radius = 10.0 }
+[[vehicles]]
+id = 2
+type = "vessel"
+sysid = 42
+start = [0.0, 0.0, 0.0]
+path = { kind = "circle", center = [0.0, 0.0], radius = 10.0 }
+[[vehicles]]
+id = 3
+type = "road"
+start = [0.0, 0.0, 0.0]
+path = { kind = "circle", center = [0.0, 0.0], radius = 10.0 }
+[[targets]]
+id = 1
+"""
+SYSTEMS = {1: mav.MAV_TYPE_SUBMARINE, 42: mav.MAV_TYPE_SURFACE_BOAT,
+           3: mav.MAV_TYPE_GROUND_ROVER, 101: mav.MAV_TYPE_SURFACE_BOAT}
+VEHICLE_OF = {1: 1, 42: 2, 3: 3}
+
+
+def pose(vid: int, t: float) -> list[float]:
+    """Known trajectory of vehicle `vid` (target: vid 0): a straight line at 0.5 m/s."""
+    x0, y0, psi = {1: (100.0, -40.0, 0.3), 2: (-250.0, 60.0, 2.0), 3: (30.0, 500.0, -1.0),
+                   0: (800.0, 800.0, 1.2)}[vid]
+    return [x0 + 0.5 * t * math.cos(psi), y0 + 0.5 * t * math.sin(psi), psi]
+
+
+def wait_for(cond, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.05)
+
+
+def test_mavproxy_sees_every_vehicle_and_pauses_the_fleet(tmp_path):
+    run = "gcs1"
+    keys = Keys(run)
+    (tmp_path / "scenario.toml").write_text(SCENARIO)
+    zport, gport, cport = free_port(), free_port(), free_port()
+    bus = ZenohBus(ZenohOptions(mode="peer", listen=[f"tcp/127.0.0.1:{zport}"]))
+    controls: list[FleetControl] = []
+    bus.subscribe(keys.control, lambda k, p: controls.append(decode(p)))
+    stop = threading.Event()
+
+    def publish() -> None:
+        tick = 0
+        while not stop.is_set():
+            t = tick * 0.1
+            for vid in (1, 2, 3):
+                bus.publish(keys.state(vid), encode(VehicleState(
+                    id=vid, tick=tick, t=t, pose=pose(vid, t), vel=[0.5, 0.0])))
+            if tick % 10 == 0:
+                bus.publish(keys.target(1), encode(TargetState(id=1, t=t, pose=pose(0, t))))
+            tick += 1
+            stop.wait(0.05)
+
+    mavproxy = subprocess.Popen(
+        [sys.executable, str(MAVPROXY), f"--master=udpin:127.0.0.1:{gport}",
+         f"--out=udpout:127.0.0.1:{cport}", "--daemon", "--non-interactive",
+         f"--state-basedir={tmp_path}", f"--logfile={tmp_path / 'mav.tlog'}"],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        cwd=tmp_path, start_new_session=True)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(mavproxy.stdout.readline, "")),
+                              daemon=True)
+    reader.start()
+    bridge = subprocess.Popen(
+        [sys.executable, "-m", "shoal", "bridge", "mavlink", "--out",
+         f"udpout:127.0.0.1:{gport}", "--rate", "10", "--run", run,
+         "--scenario", str(tmp_path / "scenario.toml"), "--zenoh-mode", "peer",
+         "--connect", f"tcp/127.0.0.1:{zport}"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    publisher = threading.Thread(target=publish, daemon=True)
+    publisher.start()
+    gcs = None
+    try:
+        def detected() -> set[int]:
+            return {int(m) for m in re.findall(r"Detected vehicle (\d+):1", "".join(lines))}
+        wait_for(lambda: detected() >= set(SYSTEMS), 30, f"MAVProxy to detect {set(SYSTEMS)}")
+
+        gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{cport}", source_system=250)
+        for param1, action in ((0, "pause"), (1, "resume")):
+            acks = []
+            deadline = time.monotonic() + 15
+            while not acks and time.monotonic() < deadline:
+                gcs.mav.command_long_send(42, 1, mav.MAV_CMD_DO_PAUSE_CONTINUE, 0, param1,
+                                          0, 0, 0, 0, 0, 0)
+                ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
+                if ack is not None and ack.target_system == 250:
+                    acks.append(ack)
+            assert acks, "no COMMAND_ACK through MAVProxy"
+            assert (acks[0].get_srcSystem(), acks[0].result) == (42, mav.MAV_RESULT_ACCEPTED)
+            wait_for(lambda a=action: any(c.action == a for c in controls), 5,
+                     f"FleetControl {action}")
+        assert {c.action for c in controls} == {"pause", "resume"}
+        assert all(c.source == "mavlink" for c in controls)
+    finally:
+        stop.set()
+        if gcs is not None:
+            gcs.close()
+        os.killpg(mavproxy.pid, signal.SIGTERM)
+        mavproxy.wait(10)
+        bridge.send_signal(signal.SIGTERM)
+        bridge_out = bridge.communicate(timeout=10)[0]
+        bus.close()
+    assert bridge.returncode == 0, bridge_out
+
+    log = mavutil.mavlink_connection(str(tmp_path / "mav.tlog"))
+    types: dict[int, set[int]] = {}
+    errors: list[float] = []
+    positioned: set[int] = set()
+    while (msg := log.recv_match()) is not None:
+        src = msg.get_srcSystem()
+        if msg.get_type() == "HEARTBEAT" and src in SYSTEMS:
+            types.setdefault(src, set()).add(msg.type)
+        if msg.get_type() == "GLOBAL_POSITION_INT" and src in SYSTEMS:
+            want = pose(VEHICLE_OF.get(src, 0), msg.time_boot_ms / 1000.0)
+            got = local_from_geodetic(msg.lat / 1e7, msg.lon / 1e7, DEFAULT_ORIGIN)
+            errors.append(math.hypot(got[0] - want[0], got[1] - want[1]))
+            positioned.add(src)
+            assert msg.hdg == round(math.degrees(math.pi / 2 - want[2]) * 100) % 36000
+    assert types == {sysid: {t} for sysid, t in SYSTEMS.items()}
+    assert positioned == set(SYSTEMS)
+    print(f"{len(errors)} positions, max error {max(errors):.4f} m")
+    assert max(errors) < 1.0
