@@ -129,7 +129,7 @@ def links_from_scenario(scenario: dict[str, Any]) -> dict[str, Any]:
             if name not in ("start", "end", "links", "loss", "latency", "jitter"):
                 raise ScenarioError(f"{k}.{name}", "unknown key")
         start = _number(f"{k}.start", ov.get("start", 0.0), 0.0)
-        end = _number(f"{k}.end", ov.get("end", float("inf")))
+        end = _number(f"{k}.end", ov["end"]) if "end" in ov else float("inf")
         if not end > start:
             raise ScenarioError(f"{k}.end", "must be after start")
         links = ov.get("links", ["*"])
