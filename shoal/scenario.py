@@ -61,6 +61,12 @@ SECTIONS: dict[str, dict[str, Any]] = {
     "cpf": {  # safe cooperative path following, thesis sec. 4.3 (docs/cpf.md)
         "safety_distance": 1.0,  # D_s, m (thesis: unstated)
     },
+    "safety": {  # CBF safety, thesis sec. 4.1-4.2 (docs/safety.md)
+        "body_axes": [2.0, 1.2],  # vehicle body ellipse [a (body x), b], m; params.body_axes
+        "body_offset": 0.0,  # m ahead of the pose where the body ellipse is centred
+        "obstacle_axis_ratio": 0.6,  # k = b/a of ellipses fitted to bounding boxes (Fig. 4.2)
+        "sensor_range": 40.0,  # m, obstacle detection range of every vehicle
+    },
 }
 TOP_LEVEL: dict[str, Any] = {"name": "", "description": "", "priorities": True}
 LISTS = ("vehicles", "targets", "obstacles", "lanes", "faults")
