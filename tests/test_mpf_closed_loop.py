@@ -74,3 +74,17 @@ def test_bad_parameters_are_scenario_errors(params, key):
     with pytest.raises(ScenarioError) as exc:
         make_controller({**vehicle, "controller": "fosm"}, {"world": {}}, "vehicles[0]")
     assert exc.value.key == f"vehicles[0].params.{key}"
+
+
+def test_error_correction_slows_the_virtual_point_of_the_less_robust_laws(traces):
+    # Once |e| is small, g_e -> 0 and gamma_dot -> v_d + g_omega = 1 + 0.5 * 25 / 60 m/s.
+    # The nominal law's ISS offset (0.71 m) is large enough for g_e = -k_e tanh(eta_e) to eat
+    # most of v_d under the 0.14 m/s current: its virtual point nearly stalls on the circle.
+    rate = {}
+    for name, tr in traces.items():
+        late = tr.t >= 250
+        g, t = tr.gamma[late, 0], tr.t[late]
+        rate[name] = (g[-1] - g[0]) / (t[-1] - t[0])
+    assert rate["fosm-do"] == pytest.approx(1 + 0.5 * 25 / 60, rel=0.05)
+    assert rate["nominal"] < rate["fosm"] < rate["fosm-do"]
+    assert rate["nominal"] < 0.5

@@ -1,1 +1,1 @@
-"""Pure analysis of recorded series (no I/O)."""
+"""Offline analysis of recorded runs: pure functions of time-series arrays."""
