@@ -238,3 +238,15 @@ def test_cpf_needs_the_integrator_model() -> None:
         load(CROSSING, ["vehicles.0.model=\"unicycle\""])
     with pytest.raises(ScenarioError, match="distinct"):
         load(CROSSING, ["vehicles.0.priority=3"])
+
+
+def test_incompatible_virtual_point_barriers_fall_back_to_least_violation() -> None:
+    """(4.30) with two neighbours on i's line, 1.1 m behind and 1.1 m ahead, both closing in at
+    2 m/s: one row needs theta >= 1.8, the other theta <= -1.8. The QP is infeasible; the
+    fallback splits the violation (theta = 0 by symmetry) and says so."""
+    gains = CpfGains(safety_distance=1.0, beta2=2.0)
+    behind = neighbour(1, [-1.1, 0.0], [1.0, 0.0], 0.0, 2.0)
+    ahead = neighbour(2, [1.1, 0.0], [-1.0, 0.0], 0.0, 2.0)
+    sol = cooperative_rate(0.0, np.zeros(2), np.array([1.0, 0.0]), [behind, ahead], gains)
+    assert sol.status == "infeasible" and sol.fallback
+    assert float(sol.value) == pytest.approx(0.0, abs=1e-4)

@@ -12,7 +12,8 @@ scenario (vehicle key `priority`, default: the vehicle id; larger = higher). Wit
 `priorities = false` no gating: the ungated QPs (4.26), (4.29) with every neighbour.
 
 Config ([controller] or the vehicle's params): v_d, p1, alpha1, beta1, p2, alpha2, beta2,
-active_tol, reciprocal; [cpf] safety_distance (D_s, shared by the fleet); world.u_max bounds u.
+theta_max, active_tol, reciprocal; [cpf] safety_distance (D_s, shared by the fleet);
+world.u_max bounds u.
 """
 
 from __future__ import annotations
@@ -68,6 +69,7 @@ class CooperativePathFollowing:
             alpha2=self._positive(p, "alpha2", d.alpha2, pk),
             beta2=self._positive(p, "beta2", d.beta2, pk),
             u_max=float(scenario.get("world", {}).get("u_max", d.u_max)),
+            theta_max=self._positive(p, "theta_max", d.theta_max, pk),
             active_tol=self._positive(p, "active_tol", d.active_tol, pk),
             reciprocal=param(p, "reciprocal", d.reciprocal, pk),
         )

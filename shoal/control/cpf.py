@@ -38,9 +38,11 @@ rows with the estimates.
 A barrier row is reported active when C (the row's value minus its bound) is <= `active_tol` at
 the solution (the thesis states no tolerance).
 
-Fallbacks (documented safe commands): if the outer QP has no solution, theta_i = 0 (the virtual
-point holds still); if the inner QP has none, u_i = 0 (the vehicle stops). Both are reported
-(`status` != "solved", `fallback` = True).
+Fallbacks (documented safe commands), reported with `status` != "solved" and `fallback` = True:
+if the outer QP has no solution (incompatible barrier rows, or rows against |theta| <=
+theta_max), the least-violating rate is used: the same QP with a slack s_j >= 0 on every barrier
+row, weighted by FALLBACK_WEIGHT (always feasible); if that fails too, theta_i = 0. If the
+inner QP has none, u_i = 0 (the vehicle stops).
 
 Note on the cost ||u_i||^2 of (4.26): with no feed-forward term the vehicle trails its virtual
 point; on a straight path at speed theta the steady lag is L = (2 theta / (p1 alpha1))^(1/3).
@@ -54,6 +56,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from shoal.control.qp import solve_qp
+
+FALLBACK_WEIGHT = 1e6  # weight of the barrier slacks in the outer fallback QP
 
 
 @dataclass(frozen=True)
@@ -69,6 +73,7 @@ class CpfGains:
     alpha2: float = 2.0  # consensus CLF rate, 1/s (alpha-bar_2)
     beta2: float = 2.0  # outer (virtual point) CBF rate, 1/s
     u_max: float = float("inf")  # per-axis speed bound in the inner QP, m/s
+    theta_max: float = float("inf")  # |theta_i| bound in the outer QP, m/s
     active_tol: float = 1e-4  # |C| below which a barrier row counts as active, m/s
     reciprocal: bool = True  # mutual pairs share the barrier (see the module docstring)
 
@@ -151,14 +156,38 @@ def cooperative_rate(gamma: float, x_d: np.ndarray, grad: np.ndarray,
         offsets.append(rhs)
     P = np.diag([2.0, 2.0 * gains.p2])
     c = np.array([-2.0 * gains.v_d, 0.0])
-    res = _solve(P, c, rows, lo, hi)
-    if res.x is None:
-        return CpfSolution(np.array(0.0), 0.0, res.status, res.solve_us, fallback=True)
+    bound = np.array([gains.theta_max, np.inf])
+    res = _solve(P, c, rows, lo, hi, -bound, bound)
+    fallback = res.x is None
+    if fallback:
+        status, us = res.status, res.solve_us
+        res = _relaxed(P, c, rows, lo, hi, bound, first=1 if neighbours else 0)
+        if res.x is None:
+            return CpfSolution(np.array(0.0), 0.0, status, us + res.solve_us, fallback=True)
+        res.status, res.solve_us = status, us + res.solve_us
     theta = float(res.x[0])
     first = 1 if neighbours else 0
     barrier = {j: float(rows[first + k][0] * theta - offsets[k]) for k, j in enumerate(ids)}
     return CpfSolution(np.array(theta), float(res.x[1]), res.status, res.solve_us,
-                       _active(barrier, gains), barrier)
+                       _active(barrier, gains), barrier, fallback)
+
+
+def _relaxed(P: np.ndarray, c: np.ndarray, rows: list, lo: list, hi: list, bound: np.ndarray,
+             first: int):
+    """Outer QP with a slack s_j >= 0 added to each barrier row (rows[first:])."""
+    m = len(rows) - first
+    if m == 0:
+        return solve_qp(P, c, x_l=-bound, x_u=bound)
+    n = P.shape[0]
+    P2 = np.zeros((n + m, n + m))
+    P2[:n, :n] = P
+    P2[n:, n:] = 2.0 * FALLBACK_WEIGHT * np.eye(m)
+    G = np.zeros((len(rows), n + m))
+    G[:, :n] = np.array(rows, float)
+    G[first:, n:] = np.eye(m)  # row + s_j >= rhs
+    return solve_qp(P2, np.concatenate([c, np.zeros(m)]), G, h_u=np.array(hi, float),
+                    h_l=np.array(lo, float), x_l=np.concatenate([-bound, np.zeros(m)]),
+                    x_u=np.concatenate([bound, np.full(m, np.inf)]))
 
 
 def safe_pf_command(x: np.ndarray, x_d: np.ndarray, grad: np.ndarray, theta: float,
