@@ -15,6 +15,8 @@ CONTROLLERS: dict[str, str] = {
     "fosm": "agents.controllers.mpf:RmpfFosm",
     "fosm-do": "agents.controllers.mpf:RmpfFosmDo",
     "cpf": "agents.controllers.cpf:CooperativePathFollowing",
+    "safety_filter": "agents.controllers.safety_filter:SafetyFilter",
+    "clf_cbf": "agents.controllers.clf_cbf:ClfCbfPathFollowing",
 }
 
 
