@@ -20,6 +20,7 @@ from shoal.equilibria.simulator import ended_at, rk4
 from shoal.errors import ScenarioError, ShoalError
 
 END_TOL = 1e-2  # distance to call a final state "at" the origin or an equilibrium
+ROTATING_END_TOL = 0.1  # radius of the neighbourhood the rotating CLF reaches (digest 5.2.2 (a))
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -67,7 +68,9 @@ def handler(args: argparse.Namespace) -> int:
     except ControlFailure as exc:
         raise ShoalError(f"{args.problem}: {exc}") from None
     eqs = [p for c in analyse(pr).cbfs for p in c.points]
-    end = ended_at(traj[-1], pr.clf_center, [p.x for p in eqs], END_TOL)
+    # the rotating CLF only reaches a neighbourhood of the origin (D(0, Q) = 0 < eps, sec. 5.2)
+    tol = ROTATING_END_TOL if args.controller == "rotating" else END_TOL
+    end = ended_at(traj[-1], pr.clf_center, [p.x for p in eqs], tol)
     if isinstance(end, int):
         e = eqs[end]
         end = {"x": [float(v) for v in e.x], "stable": e.stable}
