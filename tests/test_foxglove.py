@@ -1,0 +1,63 @@
+"""FoxgloveConverter: what a Foxglove user sees for each fleet message, and its rate limits."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+from synthetic_run import SCENARIO
+
+from proto import Diagnostics, Event, PathInfo, VehicleState
+from shoal.foxglove import SCENE_HZ, FoxgloveConverter
+from shoal.mavlink.geo import DEFAULT_ORIGIN, geodetic_from_local
+from shoal.scenario import load
+
+
+@pytest.fixture
+def conv(tmp_path):
+    (tmp_path / "s.toml").write_text(SCENARIO)
+    return FoxgloveConverter(load(tmp_path / "s.toml"))
+
+
+def state(t: float, vid: int = 1) -> VehicleState:
+    return VehicleState(id=vid, tick=int(t * 10), t=t, pose=[10.0, 0.0, math.pi / 2],
+                        vel=[1.0, 0.0])
+
+
+def test_scene_and_fix_at_most_scene_hz_pose_every_state(conv):
+    topics = [topic for k in range(31) for topic, _, _ in conv.convert("k", state(k / 10), k / 10)]
+    assert topics.count("/vehicle/1/pose") == 31
+    assert topics.count("/scene/vehicle/1") == int(3.0 * SCENE_HZ) + 1
+    assert topics.count("/vehicle/1/fix") == int(3.0 * SCENE_HZ) + 1
+    assert topics.count("/scene/map") == 1
+
+
+def test_vehicle_scene_has_heading_barrier_and_virtual_point(conv):
+    conv.convert("k", PathInfo(id=1, t=0.0, gamma=10 * math.pi, gamma_dot=1.0,
+                               pose=[0, 0, 0], u=[0, 0]), 0.0)
+    out = {topic: payload for topic, _, payload in conv.convert("k", state(0.5), 0.5)}
+    e = out["/scene/vehicle/1"]["entities"][0]
+    assert e["arrows"][0]["pose"]["orientation"]["z"] == pytest.approx(math.sin(math.pi / 4))
+    loop = e["lines"][0]
+    assert loop["type"] == 1
+    assert max(math.hypot(p["x"] - 10.0, p["y"]) for p in loop["points"]) == pytest.approx(2.0)
+    vp = e["spheres"][0]["pose"]["position"]  # gamma = half the circle of radius 10
+    assert (vp["x"], vp["y"]) == pytest.approx((-10.0, 0.0), abs=1e-9)
+    fix = out["/vehicle/1/fix"]
+    assert (fix["latitude"], fix["longitude"]) == pytest.approx(
+        geodetic_from_local(10.0, 0.0, DEFAULT_ORIGIN))
+    json.dumps(out)  # the recorder writes these as json
+
+
+def test_diagnostics_and_events(conv):
+    diag = Diagnostics(id=2, tick=3, t=0.3, values={"path_error": 0.4}, qp_status="solved")
+    [(topic, schema, payload)] = [o for o in conv.convert("k", diag, 0.3)
+                                  if o[0] != "/scene/map"]
+    assert (topic, schema, payload["values"]) == ("/vehicle/2/diagnostics",
+                                                  "shoal.Diagnostics", {"path_error": 0.4})
+    assert payload["timestamp"] == {"sec": 0, "nsec": 300_000_000}
+    [(topic, schema, log)] = conv.convert("k", Event(t=1.0, level="error", source="v2",
+                                                     text="QP infeasible"), 1.0)
+    assert (topic, schema, log["level"], log["message"]) == ("/events", "foxglove.Log", 4,
+                                                             "QP infeasible")
