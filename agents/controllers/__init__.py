@@ -11,6 +11,9 @@ from shoal.errors import ScenarioError
 # name -> "module:Class"; modules import lazily so a process loads only what it runs.
 CONTROLLERS: dict[str, str] = {
     "pf": "agents.controllers.pf:PathFollowing",
+    "clf_nominal": "agents.controllers.clf:ClfNominal",
+    "clf_adaptive": "agents.controllers.clf:ClfAdaptive",
+    "clf_rotating": "agents.controllers.clf:ClfRotating",
     "nominal": "agents.controllers.mpf:NominalMPF",
     "fosm": "agents.controllers.mpf:RmpfFosm",
     "fosm-do": "agents.controllers.mpf:RmpfFosmDo",
