@@ -115,7 +115,8 @@ class SafetyFilter:
                   "replans": float(self.replans)}
         if rows:
             values["barrier_min_obstacle"] = min(r.h for r in rows)
-        qp = QPReport(status=out.status, solve_us=out.solve_us, active=out.active,
+        qp = QPReport(status=out.status, solve_us=out.solve_us,
+                      active=[rows[k].id for k in out.active],
                       fallback=out.status == "fallback")
         result = ControlOutput(u=out.u, gamma=self.gamma, gamma_dot=gamma_dot, values=values,
                                qp=qp)

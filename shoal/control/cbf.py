@@ -51,7 +51,7 @@ class QPOutcome:
     status: str  # "bypass" | "solved" | "fallback"
     solve_us: float
     qp_status: str  # the solver's status ("" for a bypass)
-    active: list[int] = field(default_factory=list)
+    active: list[int] = field(default_factory=list)  # indices of active rows
     mu: float = 0.0  # CLF relaxation (4.23)
 
 
@@ -99,7 +99,7 @@ def _stack(rows: list[BarrierRow]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _active(rows: list[BarrierRow], u: np.ndarray) -> list[int]:
-    return [r.id for r in rows if float(r.a @ u[:2] + r.b) <= ACTIVE_TOL]
+    return [k for k, r in enumerate(rows) if float(r.a @ u[:2] + r.b) <= ACTIVE_TOL]
 
 
 def least_violating(rows: list[BarrierRow], u_min: np.ndarray, u_max: np.ndarray) -> np.ndarray:

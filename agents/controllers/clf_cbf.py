@@ -1,0 +1,108 @@
+"""CLF-CBF safe path following of a B-spline path (thesis sec. 4.2, QP 4.23).
+
+Vehicle i follows its `path` (kind = "bspline") with the CLF (4.6)-(4.7) relaxed by mu, and
+keeps its body ellipse clear of every neighbour's ellipse (4.11)-(4.18) and of every lane limit
+of the scenario's [[lanes]] (4.19)-(4.22). Neighbour poses and commands (Assumption 5) come from
+obs.neighbours; each pose is dead-reckoned with its last command from the time it was sent to
+now. The barriers use the body axes grown by `margin` (m) so that the sampled-data loop keeps the
+true ellipses apart. Path variable: gamma_dot = v_d - k_e tanh(-e' grad p_d) (the (4.1) form of
+the unstated g(e), digest 1.2). Past the end of its path the vehicle drives on straight (exit).
+Config keys: docs/safety.md.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from agents.controller import ControlOutput, Neighbour, Observation, QPReport, param
+from agents.controllers import controller_params
+from shoal.control.cbf import clf_cbf_qp, clf_row, lane_rows, vehicle_rows
+from shoal.control.pf import offset_point
+from shoal.errors import ScenarioError
+from shoal.geometry.body import vehicle_body
+from shoal.geometry.lanes import lanes_from_scenario
+from shoal.geometry.paths import BSplinePath, path_from_table
+
+
+def dead_reckon(nb: Neighbour, t: float) -> np.ndarray:
+    """Neighbour pose advanced from nb.t to t with its last command (exact unicycle arc)."""
+    tau = max(0.0, t - nb.t)
+    x, y, phi = nb.pose
+    v, w = nb.u[0], nb.u[1]
+    if abs(w) < 1e-9:
+        return np.array([x + v * tau * np.cos(phi), y + v * tau * np.sin(phi), phi])
+    phi2 = phi + w * tau
+    return np.array([x + v / w * (np.sin(phi2) - np.sin(phi)),
+                     y - v / w * (np.cos(phi2) - np.cos(phi)), phi2])
+
+
+class ClfCbfPathFollowing:
+    def __init__(self, vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> None:
+        p = controller_params(vehicle, scenario)
+        pk = f"{key}.params"
+        world = scenario["world"]
+        self.eps = param(p, "eps", [1.5, 0.0], pk)  # [ref] eps_x = 1.5 m
+        self.v_d = param(p, "v_d", 6.0, pk)  # m/s along the path ([ref] 6 and 8)
+        self.k_e = param(p, "k_e", 1.0, pk)
+        self.alpha = param(p, "alpha", 2.0, pk)  # CLF rate (4.7)
+        self.beta_vehicle = param(p, "beta_vehicle", 1.0, pk)  # (4.18), [ref] 1
+        self.beta_lane = param(p, "beta_lane", 5.0, pk)  # (4.22), [ref] 5
+        self.q = param(p, "q", 1.0, pk)  # CLF relaxation weight (4.23)
+        self.margin = param(p, "margin", 0.1, pk)
+        v_max = param(p, "v_max", float(world["v_max"]), pk)
+        v_min = param(p, "v_min", float(world["v_min"]), pk)
+        w_max = param(p, "omega_max", float(world["omega_max"]), pk)
+        self.u_min, self.u_max = np.array([v_min, -w_max]), np.array([v_max, w_max])
+        if self.eps[0] == 0 or self.eps[1] != 0:
+            raise ScenarioError(f"{pk}.eps", "sec. 4.2 needs eps = [eps_x != 0, 0]")
+        for name in ("alpha", "beta_vehicle", "beta_lane", "q"):
+            if not getattr(self, name) > 0:
+                raise ScenarioError(f"{pk}.{name}", "must be positive")
+        if self.margin < 0:
+            raise ScenarioError(f"{pk}.margin", "must be >= 0")
+        if not v_min <= 0 <= v_max:
+            raise ScenarioError(f"{pk}.v_min", "the input box must contain v_f = 0")
+        self.bodies = {}
+        for i, v in enumerate(scenario["vehicles"]):
+            body = vehicle_body(v, scenario, f"vehicles[{i}]")
+            if body.offset != 0:
+                raise ScenarioError(f"vehicles[{i}].params.body_offset",
+                                    "clf_cbf centres the body ellipse at the pose (sec. 4.2): 0")
+            self.bodies[v["id"]] = body.axes + self.margin
+        self.id = vehicle["id"]
+        self.axes = self.bodies[self.id]
+        table = vehicle.get("path", {})
+        if table.get("kind") != "bspline":
+            raise ScenarioError(f"{key}.path.kind", "clf_cbf follows a B-spline path (bspline)")
+        self.path: BSplinePath = path_from_table(table, f"{key}.path")  # type: ignore[assignment]
+        self.lanes = lanes_from_scenario(scenario)
+        self.gamma = float(vehicle.get("gamma0", 0.0))
+
+    def step(self, obs: Observation) -> ControlOutput:
+        pose = np.asarray(obs.pose, float)
+        p_d, grad = self.path.point(self.gamma), self.path.tangent(self.gamma)
+        e = offset_point(pose, self.eps) - p_d  # inertial PF error (sec. 4.2)
+        gamma_dot = self.v_d - self.k_e * np.tanh(-float(e @ grad))  # gamma_d + g(e)
+        neighbours = {j: (dead_reckon(nb, obs.t), self.bodies.get(j, self.axes), nb.u)
+                      for j, nb in obs.neighbours.items() if j != self.id}
+        vrows = vehicle_rows(pose, self.axes, neighbours, self.beta_vehicle)  # (4.17)-(4.18)
+        lrows = lane_rows(pose, self.axes, self.lanes, self.beta_lane)  # (4.21)-(4.22)
+        out = clf_cbf_qp(clf_row(e, pose, self.eps, grad, gamma_dot, self.alpha),  # (4.23)
+                         vrows + lrows, self.q, self.u_min, self.u_max)
+        values = {"path_error": float(np.hypot(*e)),
+                  "goals_reached": float(self.gamma >= self.path.length), "mu": out.mu}
+        if vrows:
+            values["barrier_min_vehicle"] = min(r.h for r in vrows)
+        if lrows:
+            values["barrier_min_lane"] = min(r.h for r in lrows)
+        rows = vrows + lrows
+        values["lanes_active"] = float(sum(rows[k].kind == "lane" for k in out.active))
+        qp = QPReport(status=out.status, solve_us=out.solve_us,
+                      active=[rows[k].id for k in out.active if rows[k].kind == "vehicle"],
+                      fallback=out.status == "fallback")
+        result = ControlOutput(u=out.u, gamma=self.gamma, gamma_dot=gamma_dot, values=values,
+                               qp=qp)
+        self.gamma += gamma_dot * obs.dt
+        return result
