@@ -69,15 +69,16 @@ def pose(vid: int, t: float) -> list[float]:
     return [t, -5.0 if vid == 2 else 5.0, 0.0]
 
 
-def write_run(run_dir: Path, duration: float = 6.0, rate: float = 10.0) -> Counter:
-    """Write the run; returns the number of messages written per topic."""
+def write_run(run_dir: Path, duration: float = 6.0, rate: float = 10.0,
+              values: tuple[str, ...] = VALUES, chunk_size: int = 1 << 20) -> Counter:
+    """Write the run (Diagnostics carrying `values`); returns messages written per topic."""
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "scenario.src.toml").write_text(SCENARIO)
     scenario = load(run_dir / "scenario.src.toml")
     dump(scenario, run_dir / "scenario.toml")
     keys, conv, counts = Keys(RUN), FoxgloveConverter(scenario), Counter()
     with open(run_dir / "run.mcap", "wb") as fh:
-        writer = Writer(fh)
+        writer = Writer(fh, chunk_size=chunk_size)
         writer.start(profile="", library="shoal-test")
         raw: dict[str, int] = {}
         json_channels = JsonChannels(writer)
@@ -107,9 +108,10 @@ def write_run(run_dir: Path, duration: float = 6.0, rate: float = 10.0) -> Count
                                                   vel=[1.0, 0.1 if vid == 1 else 0.0]), t)
                 v = min(1.5, 0.5 + 0.4 * t)  # saturates at v_max = 1.5 after 2.5 s
                 put(keys.cmd(vid), Command(id=vid, tick=tick, u=[v, 0.1]), t)
-                values = {name: math.exp(-0.3 * t) * (vid + i) for i, name in enumerate(VALUES)}
-                values["gamma"] = t * (1.0 + 0.05 * vid)
-                put(keys.diag(vid), Diagnostics(id=vid, tick=tick, t=t, values=values,
+                diag = {name: math.exp(-0.3 * t) * (vid + i) for i, name in enumerate(values)}
+                if "gamma" in diag:
+                    diag["gamma"] = t * (1.0 + 0.05 * vid)
+                put(keys.diag(vid), Diagnostics(id=vid, tick=tick, t=t, values=diag,
                                                 qp_status="solved", qp_solve_us=20.0 + vid),
                     t)
             if tick % int(rate) == 0:
