@@ -9,9 +9,12 @@ Method chosen here (documented in docs/safety.md):
    support distance along the leg and across it.
 3. A clamped cubic B-spline (`BSplinePath`, arc-length gamma) is fitted on that polygon; the
    exact global spline-ellipse minimum (`SplineCurve.min_quadratic`, 4.19) checks each inflated
-   obstacle, and the detours of obstacles the curve still enters are pushed out by 25 % until
-   clear (at most `max_rounds`). Obstacles that already contain the start are left to the
-   safety filter (4.5), which keeps the vessel safe whatever the planner does.
+   obstacle; the detours of obstacles the curve still enters are pushed out by 25 % (an
+   obstacle entered by another's detour gets its own detour) until clear (at most `max_rounds`),
+   then the pass sides of the first four obstacles are flipped in turn. Failing all that, the
+   plan with the largest worst-case barrier is returned with `clear = False`. Obstacles that
+   already contain the start are left to the safety filter (4.5), which keeps the vessel safe
+   whatever the planner does.
 """
 
 from __future__ import annotations
@@ -50,31 +53,44 @@ def plan_path(start: np.ndarray, goal: np.ndarray, obstacles: list[Ellipse], mar
     n = np.array([-d[1], d[0]])
     grown = [inflate(e, margin) for e in obstacles]
     straight = SplineCurve.from_control_points([start, goal], 1)
-    blocking = []
-    for e in grown:
-        if e.barrier(start) <= 0 or e.barrier(goal) <= 0:
-            continue  # cannot be avoided by a path from/to here: left to the safety filter
-        if straight.min_quadratic(e.H, e.center)[0] < 0:
-            blocking.append(e)
-    blocking.sort(key=lambda e: float((e.center - start) @ d))
-    scale = np.full(len(blocking), 1.15)  # 15 % beyond the inflated extent to start with
-    path = _spline(start, goal, d, n, blocking, scale)
-    for _ in range(max_rounds):
-        curve = SplineCurve(path.spline)
-        hit = [i for i, e in enumerate(blocking) if curve.min_quadratic(e.H, e.center)[0] < 0]
-        if not hit:
-            return Plan(path, True, len(blocking))
-        scale[hit] *= 1.25
-        path = _spline(start, goal, d, n, blocking, scale)
-    return Plan(path, False, len(blocking))
+    # obstacles containing the start or goal cannot be avoided here: left to the safety filter
+    avoidable = [e for e in grown if e.barrier(start) > 0 and e.barrier(goal) > 0]
+    straight_path = _spline(start, goal, d, n, [], np.ones(0), np.ones(0))
+    first = [id(e) for e in avoidable if _enters(straight, e)]
+    best: tuple[float, Plan] | None = None
+    for flips in range(2 ** min(len(first), 4)):  # pass sides: default first, then flipped
+        flip = {oid: bool(flips >> k & 1) for k, oid in enumerate(first[:4])}
+        scales = {oid: 1.15 for oid in first}  # 15 % beyond the inflated extent to start with
+        for _ in range(max_rounds + 1):
+            blocking = sorted((e for e in avoidable if id(e) in scales),
+                              key=lambda e: float((e.center - start) @ d))
+            path = straight_path if not blocking else _spline(
+                start, goal, d, n, blocking, np.array([scales[id(e)] for e in blocking]),
+                np.array([-1.0 if flip.get(id(e), False) else 1.0 for e in blocking]))
+            curve = SplineCurve(path.spline)
+            values = [curve.min_quadratic(e.H, e.center)[0] for e in avoidable]
+            worst = min(values, default=0.0)
+            if best is None or worst > best[0]:
+                best = (worst, Plan(path, worst >= 0, len(blocking)))
+            if worst >= 0:
+                return best[1]
+            for e, v in zip(avoidable, values, strict=True):
+                if v < 0:  # push out; a detour entering another obstacle adds its detour
+                    scales[id(e)] = scales[id(e)] * 1.25 if id(e) in scales else 1.15
+    assert best is not None
+    return best[1]
+
+
+def _enters(curve: SplineCurve, e: Ellipse) -> bool:
+    return curve.min_quadratic(e.H, e.center)[0] < 0
 
 
 def _spline(start: np.ndarray, goal: np.ndarray, d: np.ndarray, n: np.ndarray,
-            blocking: list[Ellipse], scale: np.ndarray) -> BSplinePath:
+            blocking: list[Ellipse], scale: np.ndarray, flip: np.ndarray) -> BSplinePath:
     pts = [start]
-    for e, s in zip(blocking, scale, strict=True):
+    for e, s, f in zip(blocking, scale, flip, strict=True):
         off = float((e.center - start) @ n)
-        side = -1.0 if off > 0 else 1.0  # pass on the side away from the centre
+        side = (-1.0 if off > 0 else 1.0) * f  # by default, the side away from the centre
         along = float((e.center - start) @ d)
         half_d = e.support(d) - e.center @ d  # support radius along the leg
         half_n = e.support(side * n) - side * (e.center @ n)
