@@ -8,7 +8,7 @@ sizes; any failure raises `DecodeError`, the one exception callers count and dro
 from __future__ import annotations
 
 import math
-from dataclasses import MISSING, asdict, dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 from typing import Any, ClassVar
 
 import msgpack
@@ -103,7 +103,14 @@ class Message:
     KIND: ClassVar[str] = ""
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        # shallow: every field is a number, string, flat list or flat map (asdict deep-copies)
+        names = _FIELD_NAMES.get(type(self))
+        if names is None:
+            names = _FIELD_NAMES[type(self)] = tuple(f.name for f in fields(self))
+        return {n: getattr(self, n) for n in names}
+
+
+_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
 
 
 _REGISTRY: dict[str, type[Message]] = {}
@@ -244,12 +251,15 @@ class Event(Message):
     text: str = _f("str", "")
 
 
+_PACKER = msgpack.Packer(use_bin_type=True)
+
+
 def encode(msg: Message) -> bytes:
     """msgpack bytes of `msg` with its schema version and kind."""
     d = msg.to_dict()
     d["v"] = SCHEMA_VERSION
     d["k"] = msg.KIND
-    return msgpack.packb(d, use_bin_type=True)
+    return _PACKER.pack(d)
 
 
 def decode(payload: bytes, expected: type[Message] | None = None) -> Message:

@@ -32,7 +32,8 @@ from proto import Diagnostics, Event, Message, Obstacles, PathInfo, TargetState,
 from shoal.mavlink.geo import DEFAULT_ORIGIN, Origin, geodetic_from_local
 from shoal.scene import BodyShape, body_shapes, build_paths, lane_polylines, vehicle_paths
 
-SCENE_HZ = 5.0  # max rate of a vehicle's scene and fix, per sim second
+SCENE_HZ = 2.0  # max rate of a vehicle's scene and fix, per sim second
+DIAG_HZ = 5.0  # max rate of a vehicle's diagnostics json channel, per sim second
 OBSTACLE_HZ = 2.0
 MAP_PERIOD_S = 10.0
 LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "warn": 3, "error": 4, "fatal": 5}
@@ -192,8 +193,10 @@ class FoxgloveConverter:
         elif isinstance(msg, Diagnostics):
             if "gamma" in msg.values:
                 self._gamma[msg.id] = msg.values["gamma"]
-            out.append((f"/vehicle/{msg.id}/diagnostics", "shoal.Diagnostics",
-                        {"timestamp": stamp(msg.t), **msg.to_dict()}))
+            topic = f"/vehicle/{msg.id}/diagnostics"
+            if self._due(topic, msg.t, DIAG_HZ):
+                out.append((topic, "shoal.Diagnostics", {"timestamp": stamp(msg.t),
+                                                         **msg.to_dict()}))
         elif isinstance(msg, PathInfo):
             self._gamma[msg.id] = msg.gamma
             if "xd" in msg.extra and "yd" in msg.extra:

@@ -66,6 +66,7 @@ SECTIONS: dict[str, dict[str, Any]] = {
         "body_offset": 0.0,  # m ahead of the pose where the body ellipse is centred
         "obstacle_axis_ratio": 0.6,  # k = b/a of ellipses fitted to bounding boxes (Fig. 4.2)
         "sensor_range": 40.0,  # m, obstacle detection range of every vehicle
+        "exact_check": False,  # world: exact ellipse/lane overlap check every physics step
     },
 }
 TOP_LEVEL: dict[str, Any] = {"name": "", "description": "", "priorities": True}
@@ -229,8 +230,9 @@ def _check_vehicles(vehicles: list[dict[str, Any]], scenario: dict[str, Any]) ->
             raise ScenarioError(f"{key}.params", "expected a table")
 
 
-def load(path: str | Path, sets: list[str] | None = None) -> dict[str, Any]:
-    """Read, override, resolve and validate a scenario file. Errors name the file."""
+def load(path: str | Path, sets: list[str] | None = None, features: bool = True) -> dict[str, Any]:
+    """Read, override, resolve and validate a scenario file. Errors name the file.
+    `features=False` skips building the controllers (processes load an already checked file)."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -244,7 +246,8 @@ def load(path: str | Path, sets: list[str] | None = None) -> dict[str, Any]:
         for item in sets or []:
             apply_set(data, item)
         scenario = resolve(data, path.stem)
-        validate_features(scenario)
+        if features:
+            validate_features(scenario)
     except ScenarioError as exc:
         raise exc.in_file(str(path)) from None
     return scenario
@@ -253,7 +256,14 @@ def load(path: str | Path, sets: list[str] | None = None) -> dict[str, Any]:
 def validate_features(scenario: dict[str, Any]) -> None:
     """Build every vehicle's controller once, so a bad parameter fails before any process starts."""
     from agents.controllers import make_controller
+    from shoal.net import links_from_scenario
+    from simworld.perception import obstacles_from_scenario
+    from simworld.target import target_from_table
 
+    links_from_scenario(scenario)
+    obstacles_from_scenario(scenario)
+    for i, t in enumerate(scenario["targets"]):
+        target_from_table(t, f"targets[{i}]")
     for i, v in enumerate(scenario["vehicles"]):
         make_controller(v, scenario, f"vehicles[{i}]")
 

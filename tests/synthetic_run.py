@@ -56,6 +56,7 @@ path = { kind = "line", start = [0.0, 5.0], end = [30.0, 5.0] }
 control_points = [[0.0, 8.0], [10.0, 8.0], [20.0, 8.0], [30.0, 8.0]]
 [[targets]]
 id = 1
+start = [0.0, 0.0, 0.0]
 """
 RUN = "syn"
 VALUES = ("path_error", "gamma", "v_r", "g_e", "g_omega", "d_hat_x", "d_hat_y",

@@ -57,6 +57,7 @@ start = [0.0, 0.0, 0.0]
 path = { kind = "circle", center = [0.0, 0.0], radius = 10.0 }
 [[targets]]
 id = 1
+start = [0.0, 0.0, 0.0]
 """
 SYSTEMS = {1: mav.MAV_TYPE_SUBMARINE, 42: mav.MAV_TYPE_SURFACE_BOAT,
            3: mav.MAV_TYPE_GROUND_ROVER, 101: mav.MAV_TYPE_SURFACE_BOAT}

@@ -1,0 +1,207 @@
+"""The vehicle process loop: decode -> Observation -> controller.step -> encode.
+
+Each agent answers its own VehicleState (tick k) with a Command tagged k, publishes
+Diagnostics every step and PathInfo at network.path_rate (sim time). Messages from other
+vehicles and from targets pass through the link emulation of shoal.net (loss and latency at the
+receiving end, seeded per link) and are delivered to the controller when their sim time comes.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import threading
+from typing import Any
+
+import numpy as np
+
+from agents.controller import ControlOutput, Neighbour, Observation, TargetReport
+from agents.controllers import make_controller
+from proto import (Command, Diagnostics, Event, Obstacles, PathInfo, Priorities,
+                   TargetState, VehicleState)
+from shoal.net import LinkModel, links_from_scenario
+from shoal.node import Node, SeriesLog
+
+SAFE_STOP = np.zeros(2)
+
+
+class Agent:
+    def __init__(self, node: Node, vid: int) -> None:
+        self.node, self.vid = node, vid
+        sc = node.scenario
+        index = next((i for i, v in enumerate(sc["vehicles"]) if v["id"] == vid), None)
+        if index is None:
+            raise SystemExit(f"agent: vehicle {vid} is not in the scenario")
+        self.vehicle = sc["vehicles"][index]
+        self.controller = make_controller(self.vehicle, sc, f"vehicles[{index}]")
+        self.dt = 1.0 / sc["run"]["control_rate"]
+        self.path_period = 1.0 / sc["network"]["path_rate"]
+        self.next_path_t = 0.0
+        self.path_seq = 0
+        self.link_cfg = links_from_scenario(sc)
+        self.seed = int(sc["run"]["seed"])
+        self.links: dict[str, LinkModel] = {}
+        self.pending: list[tuple[float, int, str, Any]] = []  # (release t, seq, kind, msg)
+        self._pending_seq = 0
+        self.neighbours: dict[int, Neighbour] = {}
+        self.target: TargetReport | None = None
+        self.new_target = False
+        self.obstacles: dict[int, np.ndarray] = {}
+        self.new_obstacles = False
+        self.priorities: dict[int, int] = {}
+        self.pose = np.array(self.vehicle["start"], float)
+        self.lock = threading.Lock()
+        self.log = SeriesLog()
+        self.qp_infeasible_reported = False
+        self.last_u = np.zeros(2)
+        self.world_seen = False
+
+    def link(self, name: str) -> LinkModel:
+        model = self.links.get(name)
+        if model is None:
+            model = self.links[name] = LinkModel(self.link_cfg, self.seed, name)
+        return model
+
+    # --- callbacks ---
+    def on_path(self, key: str, msg: PathInfo) -> None:
+        if msg.id == self.vid:
+            return
+        with self.lock:
+            t_rx = self.link(f"vehicle{msg.id}->vehicle{self.vid}").deliver(
+                msg.t, self.pose[:2], np.asarray(msg.pose[:2]))
+            if t_rx is not None:
+                self._queue(t_rx, "path", msg)
+
+    def on_target(self, key: str, msg: TargetState) -> None:
+        with self.lock:
+            t_rx = self.link(f"target{msg.id}->vehicle{self.vid}").deliver(
+                msg.t, self.pose[:2], np.asarray(msg.pose[:2]))
+            if t_rx is not None:
+                self._queue(t_rx, "target", msg)
+
+    def on_obstacles(self, key: str, msg: Obstacles) -> None:
+        if msg.observer != self.vid:
+            return
+        with self.lock:
+            corners = np.asarray(msg.corners, float).reshape(-1, 4, 2)
+            for oid, c in zip(msg.ids, corners, strict=True):
+                if oid not in self.obstacles:
+                    self.new_obstacles = True
+                self.obstacles[oid] = c
+
+    def on_priorities(self, key: str, msg: Priorities) -> None:
+        with self.lock:
+            self.priorities = {int(k): int(v) for k, v in msg.priorities.items()}
+
+    def on_world_alive(self, key: str, up: bool) -> None:
+        if up:
+            self.world_seen = True
+        elif self.world_seen:
+            self.node.stop.set()  # the world ended the run (or died): nothing left to answer
+
+    def _queue(self, t_rx: float, kind: str, msg: Any) -> None:
+        self._pending_seq += 1
+        heapq.heappush(self.pending, (t_rx, self._pending_seq, kind, msg))
+
+    def _deliver_due(self, t: float) -> None:
+        while self.pending and self.pending[0][0] <= t + 1e-9:
+            t_rx, _, kind, msg = heapq.heappop(self.pending)
+            if kind == "path":
+                old = self.neighbours.get(msg.id)
+                if old is None or msg.t >= old.t:
+                    self.neighbours[msg.id] = Neighbour(
+                        msg.id, msg.t, t_rx, msg.gamma, msg.gamma_dot, np.asarray(msg.pose),
+                        np.asarray(msg.u), dict(msg.extra))
+            else:
+                if self.target is None or msg.t >= self.target.t:
+                    self.target = TargetReport(msg.id, msg.t, t_rx, np.asarray(msg.pose),
+                                               msg.seq)
+                    self.new_target = True
+
+    def on_state(self, key: str, msg: VehicleState) -> None:
+        if msg.id != self.vid:
+            return
+        with self.lock:
+            if self.node.stop.is_set():
+                return
+            self.pose = np.asarray(msg.pose)
+            self._deliver_due(msg.t)
+            obs = Observation(t=msg.t, dt=self.dt, tick=msg.tick, pose=self.pose,
+                              vel=np.asarray(msg.vel), neighbours=dict(self.neighbours),
+                              target=self.target, new_target=self.new_target,
+                              obstacles=dict(self.obstacles), new_obstacles=self.new_obstacles,
+                              priorities=dict(self.priorities))
+            self.new_target = self.new_obstacles = False
+            out = self.safe_step(obs)
+            self.emit(msg, out)
+
+    def safe_step(self, obs: Observation) -> ControlOutput:
+        """controller.step, guarded: a non-finite or failing result becomes the safe stop."""
+        try:
+            out = self.controller.step(obs)
+            ok = np.all(np.isfinite(out.u)) and math.isfinite(out.gamma) \
+                and math.isfinite(out.gamma_dot)
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+            self.node.publish(self.node.keys.events, Event(
+                t=obs.t, level="error", source=f"agent-{self.vid}",
+                text=f"controller failed: {type(exc).__name__}: {exc}; safe stop"))
+            out, ok = None, False
+        if not ok:
+            from agents.controller import QPReport
+
+            gamma = out.gamma if out is not None and math.isfinite(out.gamma) else 0.0
+            out = ControlOutput(u=SAFE_STOP.copy(), gamma=gamma, gamma_dot=0.0,
+                                qp=QPReport("fallback", 0.0, fallback=True))
+        return out
+
+    def emit(self, state: VehicleState, out: ControlOutput) -> None:
+        node, keys = self.node, self.node.keys
+        u = [float(out.u[0]), float(out.u[1])]
+        self.last_u = np.asarray(u)
+        fallback = bool(out.qp and out.qp.fallback)
+        node.publish(keys.cmd(self.vid), Command(id=self.vid, tick=state.tick, u=u,
+                                                 fallback=fallback))
+        values = {k: float(v) for k, v in out.values.items() if math.isfinite(v)}
+        values.setdefault("gamma", float(out.gamma))
+        values.setdefault("gamma_dot", float(out.gamma_dot))
+        qp = out.qp
+        node.publish(keys.diag(self.vid), Diagnostics(
+            id=self.vid, tick=state.tick, t=state.t, values=values,
+            qp_status=qp.status if qp else "", qp_solve_us=float(qp.solve_us) if qp else 0.0,
+            active=list(qp.active) if qp else [], active_gamma=list(qp.active_gamma) if qp else []))
+        if qp and qp.status in ("infeasible", "fallback") and not self.qp_infeasible_reported:
+            self.qp_infeasible_reported = True  # one Event per run; all are counted in series
+            node.publish(keys.events, Event(t=state.t, level="warning", source=f"agent-{self.vid}",
+                                            text=f"QP {qp.status}: fallback command applied"))
+        if state.t + 1e-9 >= self.next_path_t:
+            self.next_path_t += self.path_period
+            self.path_seq += 1
+            node.publish(keys.path(self.vid), PathInfo(
+                id=self.vid, t=state.t, gamma=float(out.gamma), gamma_dot=float(out.gamma_dot),
+                pose=[float(p) for p in state.pose], u=u, seq=self.path_seq,
+                extra={k: float(v) for k, v in out.path_extra.items()}))
+        self.log.append(t=state.t, u=u, gamma=out.gamma, gamma_dot=out.gamma_dot,
+                        qp_status=qp.status if qp else "",
+                        qp_solve_us=qp.solve_us if qp else np.nan,
+                        fallback=float(fallback), **{f"v_{k}": v for k, v in values.items()})
+
+    def outputs(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        links = {name: m.counters() for name, m in sorted(self.links.items())}
+        return self.log.arrays(), {"links": links}
+
+
+def main(node: Node, vid: int) -> int:
+    agent = Agent(node, vid)
+    keys = node.keys
+    node.subscribe(keys.path("*"), PathInfo, agent.on_path)
+    node.subscribe(keys.target("*"), TargetState, agent.on_target)
+    node.subscribe(keys.obstacles, Obstacles, agent.on_obstacles)
+    node.subscribe(keys.priorities, Priorities, agent.on_priorities)
+    node.subscribe(keys.state(vid), VehicleState, agent.on_state)
+    node.bus.watch_alive(keys.alive("world", 0), agent.on_world_alive)
+    node.announce()
+    node.stop.wait()
+    with agent.lock:
+        series, extra = agent.outputs()
+    node.write_outputs(series, extra)
+    return 0

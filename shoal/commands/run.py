@@ -1,0 +1,45 @@
+"""`shoal run [SCENARIO]`: run a scenario through the whole multi-process fleet."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from shoal.launcher import DEFAULT_SCENARIO, Launcher, RunOptions, print_summary
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="run a scenario through the multi-process fleet",
+                       description="Run a scenario: world, supervisor, recorder and one process "
+                                   "per vehicle over Zenoh. Writes RUN_DIR/run.mcap, "
+                                   "summary.json and scenario.toml.")
+    p.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO,
+                   help="scenario TOML (default scenarios/default.toml)")
+    p.add_argument("--duration", type=float, help="sim seconds (overrides run.duration)")
+    p.add_argument("--seed", type=int, help="random seed (overrides run.seed)")
+    p.add_argument("--mode", choices=("lockstep", "realtime"), help="clock mode")
+    p.add_argument("--out", type=Path, help="RUN_DIR (default runs/<scenario>-<timestamp>/)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario key, e.g. world.current=[0,0] (repeatable)")
+    p.add_argument("--router", action="store_true",
+                   help="start a Zenoh router and connect every process to it as a client")
+    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="extra Zenoh endpoint every process connects to (multi-host)")
+    p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                   help="extra Zenoh endpoint to listen on")
+    p.add_argument("--mavlink", metavar="URL", help="start the MAVLink bridge, e.g. "
+                                                    "udpout:127.0.0.1:14550")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    opts = RunOptions(scenario=args.scenario, sets=args.sets, duration=args.duration,
+                      seed=args.seed, mode=args.mode, out=args.out, router=args.router,
+                      connect=args.connect, listen=args.listen, mavlink=args.mavlink,
+                      quiet=args.quiet)
+    launcher = Launcher(opts)
+    code = launcher.run()
+    if code == 0:
+        print_summary(launcher.summary, launcher.run_dir)
+    return code

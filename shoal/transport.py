@@ -1,0 +1,219 @@
+"""Zenoh sessions from one factory with safe defaults, behind a small Bus interface.
+
+Defaults (../shared/dependency-notes.md): peer mode, listen on tcp/127.0.0.1 only, multicast
+scouting off, scouting delay 0, fast connect retry. Router endpoints (`--connect`) or client
+mode only by explicit option. `MemoryBus` is the in-process twin for unit tests and batch runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import zenoh
+
+Callback = Callable[[str, bytes], None]
+
+
+@dataclass
+class ZenohOptions:
+    mode: str = "peer"  # peer | client | router
+    connect: list[str] = field(default_factory=list)
+    listen: list[str] = field(default_factory=list)  # default: tcp/127.0.0.1:0 in peer/router
+    user: str | None = None
+    password: str | None = None
+    extra: dict[str, Any] = field(default_factory=dict)  # more config paths -> json values
+
+    def as_args(self) -> list[str]:
+        """The same options as command-line flags, to pass on to a child process."""
+        args = ["--zenoh-mode", self.mode]
+        for ep in self.connect:
+            args += ["--connect", ep]
+        for ep in self.listen:
+            args += ["--listen", ep]
+        if self.user:
+            args += ["--zenoh-user", self.user]
+        return args
+
+
+def zenoh_config(opts: ZenohOptions) -> zenoh.Config:
+    """A zenoh.Config with Shoal's safe defaults applied; never the library default."""
+    if opts.mode not in ("peer", "client", "router"):
+        raise ValueError(f"unknown zenoh mode {opts.mode!r}")
+    conf = zenoh.Config()
+    listen = opts.listen or (["tcp/127.0.0.1:0"] if opts.mode != "client" else [])
+    settings: dict[str, Any] = {
+        "mode": opts.mode,
+        "scouting/multicast/enabled": False,
+        "scouting/delay": 0,
+        "listen/endpoints": listen,
+        "connect/endpoints": opts.connect,
+        "connect/timeout_ms": 10000 if opts.connect else -1,
+        "connect/retry": {"period_init_ms": 50, "period_max_ms": 1000,
+                          "period_increase_factor": 2},
+        "transport/link/tx/lease": 2000,
+        # a hung subscriber stalls a BLOCK publisher for this long (us), then its link closes;
+        # the default 5 s would stall the whole lockstep fleet behind one frozen process
+        "transport/link/tx/queue/congestion_control/block/wait_before_close": 200000,
+    }
+    if opts.user is not None and opts.password is not None:
+        settings["transport/auth/usrpwd/user"] = opts.user
+        settings["transport/auth/usrpwd/password"] = opts.password
+    settings.update(opts.extra)
+    for path, value in settings.items():
+        conf.insert_json5(path, json.dumps(value))
+    return conf
+
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
+    g = parser.add_argument_group("zenoh")
+    g.add_argument("--zenoh-mode", default="peer", choices=("peer", "client", "router"),
+                   help="session mode (default peer)")
+    g.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    g.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint to listen on (default tcp/127.0.0.1:0; repeatable)")
+    g.add_argument("--zenoh-user", default=None, help="user name for Zenoh authentication")
+    g.add_argument("--zenoh-password-file", default=None,
+                   help="file holding the password for --zenoh-user")
+
+
+def options_from_args(args: argparse.Namespace) -> ZenohOptions:
+    password = None
+    if getattr(args, "zenoh_password_file", None):
+        with open(args.zenoh_password_file) as fh:
+            password = fh.read().strip()
+    return ZenohOptions(mode=args.zenoh_mode, connect=list(args.connect),
+                        listen=list(args.listen), user=args.zenoh_user, password=password)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Bus(Protocol):
+    def publish(self, key: str, payload: bytes) -> None: ...
+    def subscribe(self, key_expr: str, callback: Callback) -> Any: ...
+    def token(self, key: str) -> Any: ...
+    def watch_alive(self, key_expr: str, callback: Callable[[str, bool], None]) -> Any: ...
+    def close(self) -> None: ...
+
+
+class ZenohBus:
+    """Publish/subscribe/liveliness over one Zenoh session. Publishers are cached per key;
+    `reliable_classes` keys (clock, cmd, state) use BLOCK congestion control."""
+
+    def __init__(self, opts: ZenohOptions, block: Callable[[str], bool] | None = None) -> None:
+        self.session = zenoh.open(zenoh_config(opts))
+        self._pubs: dict[str, zenoh.Publisher] = {}
+        self._keep: list[Any] = []
+        self._block = block or (lambda key: True)
+        self._lock = threading.Lock()
+
+    def publish(self, key: str, payload: bytes) -> None:
+        pub = self._pubs.get(key)
+        if pub is None:
+            with self._lock:
+                pub = self._pubs.get(key)
+                if pub is None:
+                    cc = (zenoh.CongestionControl.BLOCK if self._block(key)
+                          else zenoh.CongestionControl.DROP)
+                    pub = self.session.declare_publisher(key, congestion_control=cc,
+                                                         express=True)
+                    self._pubs[key] = pub
+        pub.put(payload)
+
+    def subscribe(self, key_expr: str, callback: Callback) -> Any:
+        def _cb(sample: zenoh.Sample) -> None:
+            callback(str(sample.key_expr), sample.payload.to_bytes())
+
+        sub = self.session.declare_subscriber(key_expr, _cb)
+        self._keep.append(sub)
+        return sub
+
+    def token(self, key: str) -> Any:
+        tok = self.session.liveliness().declare_token(key)
+        self._keep.append(tok)
+        return tok
+
+    def watch_alive(self, key_expr: str, callback: Callable[[str, bool], None]) -> Any:
+        """callback(key, alive) for tokens appearing (True) and vanishing (False), including
+        tokens that existed before the call."""
+
+        def _cb(sample: zenoh.Sample) -> None:
+            callback(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+
+        sub = self.session.liveliness().declare_subscriber(key_expr, _cb, history=True)
+        self._keep.append(sub)
+        return sub
+
+    def close(self) -> None:
+        for obj in self._keep:
+            try:
+                obj.undeclare()
+            except Exception:  # already gone with the session
+                pass
+        self._keep.clear()
+        self._pubs.clear()
+        self.session.close()
+
+
+def _matches(key_expr: str, key: str) -> bool:
+    """Zenoh key-expression match for the subset Shoal uses (* and trailing **)."""
+    ke, kk = key_expr.split("/"), key.split("/")
+    for i, part in enumerate(ke):
+        if part == "**":
+            return True
+        if i >= len(kk) or (part != "*" and part != kk[i]):
+            return False
+    return len(ke) == len(kk)
+
+
+class MemoryBus:
+    """In-process bus with the ZenohBus interface: synchronous delivery, for unit tests."""
+
+    def __init__(self) -> None:
+        self._subs: list[tuple[str, Callback]] = []
+        self._alive_watch: list[tuple[str, Callable[[str, bool], None]]] = []
+        self._tokens: set[str] = set()
+        self.published: list[tuple[str, bytes]] = []
+
+    def publish(self, key: str, payload: bytes) -> None:
+        self.published.append((key, payload))
+        for expr, cb in list(self._subs):
+            if _matches(expr, key):
+                cb(key, payload)
+
+    def subscribe(self, key_expr: str, callback: Callback) -> Any:
+        self._subs.append((key_expr, callback))
+        return (key_expr, callback)
+
+    def token(self, key: str) -> Any:
+        self._tokens.add(key)
+        for expr, cb in self._alive_watch:
+            if _matches(expr, key):
+                cb(key, True)
+        return key
+
+    def drop_token(self, key: str) -> None:
+        self._tokens.discard(key)
+        for expr, cb in self._alive_watch:
+            if _matches(expr, key):
+                cb(key, False)
+
+    def watch_alive(self, key_expr: str, callback: Callable[[str, bool], None]) -> Any:
+        self._alive_watch.append((key_expr, callback))
+        for key in sorted(self._tokens):
+            if _matches(key_expr, key):
+                callback(key, True)
+        return key_expr
+
+    def close(self) -> None:
+        self._subs.clear()

@@ -1,0 +1,270 @@
+"""The world process: integrates the true state of the fleet, owns the clock.
+
+Lockstep (default): publish every vehicle's measured state for tick k and the clock, wait until
+every live agent has published its Command for tick k (at most run.lockstep_timeout wall
+seconds), apply the failsafe to the silent ones, integrate one control period with RK4 at the
+physics rate, repeat. Realtime: step with the wall clock on the latest commands.
+
+Failsafe for a vehicle whose commands stop: hold its last command for world.failsafe_hold_s of
+sim time, then command zero (stop). Every failsafe start is reported as an Event.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any
+
+import numpy as np
+
+from proto import Clock, Command, Event, FleetControl, Obstacles, TargetState, VehicleState
+from shoal.node import Node, SeriesLog
+from simworld.dynamics import FleetModel, GaussMarkovGust
+from simworld.perception import detect_from_scenario, obstacles_from_scenario
+from simworld.target import target_from_table
+
+STARTUP_TIMEOUT_S = 60.0
+
+
+class World:
+    def __init__(self, node: Node, wait_for: list[str]) -> None:
+        self.node, sc = node, node.scenario
+        self.run, w = sc["run"], sc["world"]
+        self.ids = [v["id"] for v in sc["vehicles"]]
+        self.targets = [target_from_table(t, f"targets[{i}]") for i, t in enumerate(sc["targets"])]
+        self.target_ids = [int(t.get("id", i + 1)) for i, t in enumerate(sc["targets"])]
+        self.report_period = [1.0 / float(t.get("report_rate", 1.0)) for t in sc["targets"]]
+        n, m = len(self.ids), len(self.targets)
+        self.n = n
+        starts = [v["start"] for v in sc["vehicles"]] + [
+            list(t["start"]) + [0.0] * (3 - len(t["start"])) for t in sc["targets"]]
+        self.x = np.zeros((n + m, 5))
+        self.x[:, :3] = np.asarray(starts, float).reshape(n + m, 3)
+        integ = np.array([v["model"] == "integrator" for v in sc["vehicles"]] + [False] * m)
+        self.model = FleetModel(integ, w["v_min"], w["v_max"], w["omega_max"], w["u_max"],
+                                w["autopilot_tau"])
+        self.rng = np.random.default_rng(int(self.run["seed"]))
+        self.gust = GaussMarkovGust(w["gust_sigma"], w["gust_tau"], self.rng)
+        self.current = np.asarray(w["current"], float)
+        self.gusts = np.zeros((n, 2))
+        self.d_v = np.zeros((n + m, 2))  # current (+ gusts) on vehicles; targets are not drifted
+        self.d_v[:n] = self.current
+        self.d_omega = np.zeros(n + m)
+        self.d_omega[:n] = w["angular_disturbance"]
+        self.dt = 1.0 / self.run["control_rate"]
+        self.substeps = int(round(self.run["physics_rate"] / self.run["control_rate"]))
+        self.ticks = int(round(self.run["duration"] * self.run["control_rate"]))
+        self.u = np.zeros((n + m, 2))
+        self.last_cmd_t = np.zeros(n)
+        self.failsafe = np.zeros(n, bool)
+        self.failsafe_ticks = np.zeros(n, int)
+        self.failsafe_events = 0
+        self.late_commands = 0
+        self.obstacles = obstacles_from_scenario(sc)
+        self.sensor_range = float(sc["safety"]["sensor_range"])
+        self.monitor = None
+        if sc["safety"]["exact_check"]:
+            from simworld.safety import SafetyMonitor
+
+            self.monitor = SafetyMonitor(sc)
+        self.min_sep = np.inf
+        self._pair_i, self._pair_j = np.triu_indices(n, 1)
+        self.wait_for = wait_for
+        self.alive: set[str] = set()
+        self.tick = -1
+        self.cmds: dict[int, Command] = {}
+        self.cond = threading.Condition()
+        self.paused = False
+        self.log = SeriesLog()
+
+    # --- callbacks (Zenoh threads): decode already done by Node, keep them short ---
+    def on_cmd(self, key: str, msg: Command) -> None:
+        with self.cond:
+            if msg.id not in self.ids:
+                return
+            if msg.tick != self.tick:
+                self.late_commands += 1
+                return
+            self.cmds[msg.id] = msg
+            if self._all_in():
+                self.cond.notify_all()
+
+    def on_alive(self, key: str, up: bool) -> None:
+        role_id = "/".join(key.split("/")[-2:])
+        with self.cond:
+            (self.alive.add if up else self.alive.discard)(role_id)
+            self.cond.notify_all()
+
+    def on_control(self, key: str, msg: FleetControl) -> None:
+        with self.cond:
+            if msg.action == "pause":
+                self.paused = True
+            elif msg.action == "resume":
+                self.paused = False
+            elif msg.action == "stop":
+                self.node.stop.set()
+            self.cond.notify_all()
+        self.event("info", f"fleet {msg.action} requested by {msg.source or 'unknown'}")
+
+    def _live_agents(self) -> set[int]:
+        return {vid for vid in self.ids if f"agent/{vid}" in self.alive}
+
+    def _all_in(self) -> bool:
+        return self._live_agents() <= set(self.cmds)
+
+    # --- helpers ---
+    def event(self, level: str, text: str) -> None:
+        self.node.publish(self.node.keys.events,
+                          Event(t=max(self.tick, 0) * self.dt, level=level, source="world",
+                                text=text))
+
+    def wait_startup(self) -> bool:
+        deadline = time.monotonic() + STARTUP_TIMEOUT_S
+        need = {f"agent/{vid}" for vid in self.ids} | set(self.wait_for)
+        with self.cond:
+            while not need <= self.alive:
+                left = deadline - time.monotonic()
+                if left <= 0 or self.node.stop.is_set():
+                    missing = ", ".join(sorted(need - self.alive))
+                    print(f"world: processes never came up: {missing}", flush=True)
+                    return False
+                self.cond.wait(min(left, 0.5))
+        return True
+
+    def measured(self, i: int) -> tuple[list[float], list[float]]:
+        w = self.node.scenario["world"]
+        pose = self.x[i, :3].copy()
+        if w["noise_position"] > 0:
+            pose[:2] += self.rng.normal(0, w["noise_position"], 2)
+        if w["noise_heading"] > 0:
+            pose[2] += self.rng.normal(0, w["noise_heading"])
+        return pose.tolist(), self.x[i, 3:5].tolist()
+
+    def publish_tick(self, k: int, t: float) -> None:
+        keys = self.node.keys
+        for i, vid in enumerate(self.ids):
+            pose, vel = self.measured(i)
+            self.node.publish(keys.state(vid), VehicleState(id=vid, tick=k, t=t, pose=pose,
+                                                            vel=vel))
+        for j, (tid, period) in enumerate(zip(self.target_ids, self.report_period, strict=True)):
+            if k % max(1, int(round(period / self.dt))) == 0:
+                self.node.publish(keys.target(tid), TargetState(
+                    id=tid, t=t, pose=self.x[self.n + j, :3].tolist(), seq=k))
+        if self.obstacles:
+            seen = detect_from_scenario(self.obstacles, self.x[:self.n, :3], t, self.sensor_range)
+            for vid, det in zip(self.ids, seen, strict=True):
+                if det:
+                    corners = [c.tolist() for oid in sorted(det) for c in det[oid]]
+                    self.node.publish(keys.obstacles, Obstacles(t=t, ids=sorted(det),
+                                                                corners=corners, observer=vid))
+        self.node.publish(keys.clock, Clock(tick=k, t=t, dt=self.dt, paused=self.paused))
+
+    def apply_commands(self, t: float) -> None:
+        hold = self.node.scenario["world"]["failsafe_hold_s"]
+        for i, vid in enumerate(self.ids):
+            cmd = self.cmds.get(vid)
+            if cmd is not None:
+                self.u[i] = cmd.u
+                self.last_cmd_t[i] = t
+                self.failsafe[i] = False
+                continue
+            if not self.failsafe[i]:
+                self.failsafe[i] = True
+                self.failsafe_events += 1
+                self.event("warning", f"vehicle {vid}: no command for tick {self.tick}; "
+                           f"failsafe (hold {hold:g} s, then stop)")
+            self.failsafe_ticks[i] += 1
+            if t - self.last_cmd_t[i] >= hold:
+                self.u[i] = 0.0
+        for j, target in enumerate(self.targets):
+            self.u[self.n + j] = target.command(self.x[self.n + j, :3])
+
+    def integrate(self, t: float) -> None:
+        h = self.dt / self.substeps
+        u_sat = self.model.saturate(self.u)
+        d_v, d_omega = self.d_v, self.d_omega
+        for s in range(self.substeps):
+            if self.gust.sigma > 0:
+                self.gusts = self.gust.step(self.gusts, h)
+                d_v[:self.n] = self.current + self.gusts
+            self.x = self.model.step(self.x, u_sat, d_v, d_omega, h)
+            self.check_safety(t + (s + 1) * h)
+
+    def check_safety(self, t: float) -> None:
+        if self.n > 1:
+            p = self.x[:self.n, :2]
+            diff = p[self._pair_i] - p[self._pair_j]
+            self.min_sep = min(self.min_sep, float(np.sqrt((diff * diff).sum(axis=1).min())))
+        if self.monitor is not None:
+            from simworld.perception import obstacle_poses
+
+            self.monitor.check(t, self.x[:self.n, :3], obstacle_poses(self.obstacles, t))
+
+    # --- main loop ---
+    def run_loop(self) -> None:
+        realtime = self.run["mode"] == "realtime"
+        timeout = self.run["lockstep_timeout"]
+        wall0 = self.wall0 = time.monotonic()
+        for k in range(self.ticks + 1):
+            t = k * self.dt
+            with self.cond:
+                while self.paused and not self.node.stop.is_set():
+                    self.cond.wait(0.2)
+                self.tick = k
+                self.cmds = {}
+            if self.node.stop.is_set():
+                break
+            self.log.append(t=t, pose=self.x[:, :3].ravel().copy(),
+                            vel=self.x[:, 3:5].ravel().copy())
+            self.publish_tick(k, t)
+            if k == self.ticks:
+                break
+            if realtime:
+                target = wall0 + (k + 1) * self.dt
+                while (left := target - time.monotonic()) > 0 and not self.node.stop.is_set():
+                    time.sleep(min(left, 0.05))
+                with self.cond:
+                    self.tick = k  # accept the latest commands for this tick
+            else:
+                with self.cond:
+                    self.cond.wait_for(lambda: self._all_in() or self.node.stop.is_set(),
+                                       timeout)
+            with self.cond:
+                self.apply_commands(t)
+                self.tick = -1
+            self.integrate(t)
+        self.loop_wall_s = time.monotonic() - wall0
+        self.node.publish(self.node.keys.clock,
+                          Clock(tick=max(self.tick, 0), t=min(k, self.ticks) * self.dt,
+                                dt=self.dt, final=True))
+
+    def outputs(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        series = self.log.arrays()
+        extra = {
+            "vehicle_ids": self.ids, "target_ids": self.target_ids,
+            "sim_time_s": float(series["t"][-1]) if len(series.get("t", [])) else 0.0,
+            "min_separation_m": None if self.n < 2 or not np.isfinite(self.min_sep)
+            else self.min_sep,
+            "failsafe_events": self.failsafe_events,
+            "failsafe_ticks": dict(zip(map(str, self.ids), self.failsafe_ticks.tolist(),
+                                       strict=True)),
+            "late_commands": self.late_commands,
+            "loop_wall_s": getattr(self, "loop_wall_s", 0.0),
+            "safety": self.monitor.summary() if self.monitor is not None else None,
+        }
+        return series, extra
+
+
+def main(node: Node, wait_for: list[str]) -> int:
+    world = World(node, wait_for)
+    node.subscribe(node.keys.cmd("*"), Command, world.on_cmd)
+    node.subscribe(node.keys.control, FleetControl, world.on_control)
+    node.bus.watch_alive(node.keys.alive_all, world.on_alive)
+    node.announce()
+    if not world.wait_startup():
+        node.write_outputs(None, {"error": "startup timeout"})
+        return 1
+    world.run_loop()
+    series, extra = world.outputs()
+    node.write_outputs(series, extra)
+    return 0

@@ -1,0 +1,86 @@
+"""The supervisor process: watches liveliness of every role and publishes the priority vector.
+
+Desired priorities come from the scenario (vehicle `priority`, default its id). With
+`priorities = true` the vector is made consistent with the agents' active-constraint reports
+(Diagnostics.active / active_gamma) by the consistency graph (4.35) and Algorithm 1; it is
+published at supervisor.rate (sim time) and at once when it changes.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Any
+
+from proto import Diagnostics, Event, Priorities
+from shoal.node import Node
+from supervisor.priority import consistency_graph, consistent_priorities
+
+
+class Supervisor:
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        sc = node.scenario
+        self.ids = [v["id"] for v in sc["vehicles"]]
+        self.desired = {v["id"]: int(v.get("priority", v["id"])) for v in sc["vehicles"]}
+        self.gate = bool(sc["priorities"])
+        self.period = 1.0 / sc["supervisor"]["rate"]
+        self.next_t = 0.0
+        self.reports: dict[int, set[int]] = {vid: set() for vid in self.ids}
+        self.current = dict(self.desired)
+        self.seq = 0
+        self.changes: list[dict[str, Any]] = []
+        self.alive_log: list[dict[str, Any]] = []
+        self.lock = threading.Lock()
+
+    def on_diag(self, key: str, msg: Diagnostics) -> None:
+        if msg.id not in self.reports:
+            return
+        with self.lock:
+            report = set(msg.active) | set(msg.active_gamma)
+            changed = report != self.reports[msg.id]
+            self.reports[msg.id] = report
+        if changed or msg.t + 1e-9 >= self.next_t:
+            self.update(msg.t)
+
+    def on_alive(self, key: str, up: bool) -> None:
+        role = "/".join(key.split("/")[-2:])
+        with self.lock:
+            self.alive_log.append({"who": role, "alive": up})
+
+    def update(self, t: float) -> None:
+        """Recompute the vector; publish it when it changed or is due (sim time t)."""
+        with self.lock:
+            if self.gate:
+                graph = consistency_graph(self.reports, self.ids)
+                vector = consistent_priorities(self.desired, graph)
+            else:
+                vector = dict(self.desired)
+            changed = vector != self.current
+            due = t + 1e-9 >= self.next_t
+            if changed:
+                self.changes.append({"t": t, "priorities": {str(k): v for k, v in
+                                                                 vector.items()}})
+                self.current = vector
+            if not (changed or due):
+                return
+            if due:
+                self.next_t = t + self.period
+            self.seq += 1
+            out = Priorities(t=t, priorities={str(k): v for k, v in vector.items()},
+                             seq=self.seq)
+        self.node.publish(self.node.keys.priorities, out)
+        if changed:
+            self.node.publish(self.node.keys.events, Event(
+                t=t, level="info", source="supervisor",
+                text=f"priorities changed to {out.priorities}"))
+
+
+def main(node: Node) -> int:
+    sup = Supervisor(node)
+    node.subscribe(node.keys.diag("*"), Diagnostics, sup.on_diag)
+    node.bus.watch_alive(node.keys.alive_all, sup.on_alive)
+    node.announce()
+    node.stop.wait()
+    with sup.lock:
+        node.write_outputs(None, {"priority_changes": sup.changes, "liveliness": sup.alive_log})
+    return 0
