@@ -10,6 +10,7 @@ starts a Python Zenoh router and every other process is its client.
 from __future__ import annotations
 
 import datetime as dt
+import json
 import os
 import secrets
 import signal
@@ -155,6 +156,9 @@ class Launcher:
             from shoal.commands.bridge import bridge_argv
 
             self.child("bridge", 0, [*bridge_argv(self.opts.mavlink), *common, *rest])
+        (self.run_dir / "run.json").write_text(json.dumps(
+            {"run_id": self.run_id, "endpoint": f"tcp/127.0.0.1:{port}",
+             "mode": "client" if self.opts.router else "peer"}, indent=1))
         self.watch_opts = ZenohOptions(
             mode="client" if self.opts.router else "peer",
             connect=[f"tcp/127.0.0.1:{port}", *self.opts.connect])
@@ -208,8 +212,8 @@ class Launcher:
         try:
             for c in self.children:
                 c.start()
-                if c.role in ("router", "world"):
-                    time.sleep(0)  # order only; the clients' connect retry does the waiting
+            (self.run_dir / "processes.json").write_text(json.dumps(
+                [c.record() for c in self.children], indent=1))
             watcher = ZenohBus(self.watch_opts)
             watcher.subscribe(Keys(self.run_id).clock, self.on_clock)
             world = self.by_role("world")[0]

@@ -1,0 +1,64 @@
+"""Running real fleets from tests: `shoal run` as a subprocess, results read back from RUN_DIR."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIOS = ROOT / "scenarios"
+
+
+@dataclass
+class FleetRun:
+    proc: subprocess.CompletedProcess
+    run_dir: Path
+
+    @property
+    def summary(self) -> dict[str, Any]:
+        return json.loads((self.run_dir / "summary.json").read_text())
+
+
+def shoal_cmd(*args: str) -> list[str]:
+    return [sys.executable, "-m", "shoal", *args]
+
+
+def run_fleet(out: Path, *args: str, timeout: float = 600) -> FleetRun:
+    """`shoal run ARGS --out OUT --quiet`; returns the finished process and its run dir."""
+    proc = subprocess.run(shoal_cmd("run", *args, "--out", str(out), "--quiet"),
+                          capture_output=True, text=True, timeout=timeout, cwd=ROOT)
+    return FleetRun(proc, out)
+
+
+def start_fleet(out: Path, *args: str) -> subprocess.Popen:
+    return subprocess.Popen(shoal_cmd("run", *args, "--out", str(out), "--quiet"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+
+
+def wait_for(predicate: Any, what: str, timeout: float = 60.0, poll: float = 0.05) -> Any:
+    """Poll `predicate` until it returns a truthy value (a condition with a deadline)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(poll)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def run_info(run_dir: Path, timeout: float = 60.0) -> dict[str, Any]:
+    """RUN_DIR/run.json (run id and Zenoh endpoint), once the launcher has written it."""
+    path = run_dir / "run.json"
+
+    def read() -> dict[str, Any] | None:
+        try:
+            return json.loads(path.read_text())
+        except (OSError, ValueError):
+            return None
+
+    return wait_for(read, f"{path}", timeout)

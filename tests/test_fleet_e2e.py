@@ -1,0 +1,175 @@
+"""The default scenario end to end: separate OS processes over real Zenoh, in lockstep."""
+
+import os
+import signal
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from fleet import SCENARIOS, run_fleet, run_info, start_fleet, wait_for
+from proto import Command, DecodeError, VehicleState, decode
+
+pytestmark = pytest.mark.e2e
+
+
+@pytest.fixture(scope="module")
+def default_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("default") / "run"
+    run = run_fleet(out, "--duration", "60", "--seed", "3")
+    assert run.proc.returncode == 0, run.proc.stderr
+    return run
+
+
+def test_fleet_runs_as_separate_processes(default_run):
+    s = default_run.summary
+    pids = {p["pid"] for p in s["processes"]}
+    assert len(pids) >= 6 and os.getpid() not in pids
+    assert {p["role"] for p in s["processes"]} >= {"world", "supervisor", "recorder", "agent"}
+    assert all(p["exit_code"] == 0 for p in s["processes"])
+    assert s["sim_time_s"] == pytest.approx(60.0)
+    assert s["mode"] == "lockstep" and s["seed"] == 3 and s["speed_ratio"] > 1
+
+
+def test_every_vehicle_converges_to_its_path(default_run):
+    vehicles = default_run.summary["vehicles"]
+    assert [v["id"] for v in vehicles] == [1, 2, 3]
+    for v in vehicles:
+        assert v["path_error_max"] > 1.0  # they start off the path ...
+        assert v["path_error_steady_mean"] < 0.2  # ... and converge
+        assert v["path_error_final"] < 0.2
+
+
+def test_summary_counts_messages_and_qps(default_run):
+    s = default_run.summary
+    m = s["messages"]
+    ticks = 600
+    assert m["by_class"]["published"]["cmd"] == 3 * (ticks + 1)
+    assert m["by_class"]["received"]["state"] >= 3 * (ticks + 1)
+    assert m["malformed_dropped"] == 0
+    assert s["qp"] == {"solves": 0, "infeasible": 0, "fallbacks": 0, "p50_us": 0.0,
+                       "p99_us": 0.0}
+    assert s["min_separation_m"] > 0
+
+
+def test_recording_has_every_vehicle_channel(default_run):
+    with open(default_run.run_dir / "run.mcap", "rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        topics = {c.topic: c for c in summary.channels.values()}
+        counts = summary.statistics.channel_message_counts
+        schemas = {s.id: s.name for s in summary.schemas.values()}
+        states = [decode(m.data, VehicleState) for _, c, m in
+                  reader.iter_messages(topics=["shoal/" + _run_id(default_run) +
+                                               "/vehicle/1/state"])]
+    run = _run_id(default_run)
+    for vid in (1, 2, 3):
+        for kind in ("state", "cmd", "diag", "path"):
+            key = f"shoal/{run}/vehicle/{vid}/{kind}"
+            assert key in topics and counts[topics[key].id] > 0, key
+        pose = topics[f"/vehicle/{vid}/pose"]
+        assert schemas[pose.schema_id] == "foxglove.PoseInFrame"
+    assert len(states) == 601 and states[-1].t == pytest.approx(60.0)
+    assert (default_run.run_dir / "scenario.toml").exists()
+
+
+def _run_id(run):
+    return run_info(run.run_dir)["run_id"]
+
+
+def test_garbage_on_cmd_and_path_keys_is_dropped_and_counted(tmp_path):
+    from shoal.transport import ZenohBus, ZenohOptions
+
+    out = tmp_path / "run"
+    proc = start_fleet(out, "--duration", "400", "--set", "network.path_rate=2.0")
+    info = run_info(out)
+    bus = ZenohBus(ZenohOptions(connect=[info["endpoint"]]))
+    ticks = []
+    bus.subscribe(f"shoal/{info['run_id']}/clock", lambda k, p: ticks.append(p))
+    try:
+        wait_for(lambda: ticks, "the fleet's clock")
+        garbage = [b"\xff\x00junk", b"\x93\x01\x02", b'{"json": 1}', b"\xc1" * 10]
+        for i in range(40):
+            for key in ("vehicle/1/cmd", "vehicle/2/path"):
+                bus.publish(f"shoal/{info['run_id']}/{key}", garbage[i % len(garbage)])
+    finally:
+        bus.close()
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr
+    import json
+
+    s = json.loads((out / "summary.json").read_text())
+    dropped = s["messages"]["by_class"]["malformed_dropped"]
+    assert dropped["cmd"] == 40  # the world subscribes to commands
+    assert dropped["path"] == 3 * 40  # every agent hears vehicle 2's path key
+    assert s["messages"]["malformed_dropped"] == dropped["cmd"] + dropped["path"]
+    assert all(v["path_error_steady_mean"] < 0.2 for v in s["vehicles"])
+    log = (out / "logs" / "world.log").read_text()
+    assert 1 <= log.count("dropped malformed") < 40  # rate-limited: once per key per second
+
+
+def test_a_crashed_agent_stops_the_run_with_its_name(tmp_path):
+    out = tmp_path / "run"
+    proc = start_fleet(out, "--duration", "100000")
+    info = run_info(out)
+    assert info["run_id"]
+
+    pid = wait_for(lambda: _pid_of(out, "agent", 2), "agent 2 to start")
+    ticks = []
+    from shoal.transport import ZenohBus, ZenohOptions
+
+    bus = ZenohBus(ZenohOptions(connect=[info["endpoint"]]))
+    bus.subscribe(f"shoal/{info['run_id']}/clock", lambda k, p: ticks.append(p))
+    wait_for(lambda: len(ticks) > 10, "the run to be under way")
+    bus.close()
+    os.kill(pid, signal.SIGKILL)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 1
+    assert "agent-2" in stderr and f"pid {pid}" in stderr and "Traceback" not in stderr
+    import json
+
+    s = json.loads((out / "summary.json").read_text())
+    assert {p["role"]: p for p in s["processes"] if p["id"] == 2}["agent"]["exit_code"] == -9
+    assert all(p["exit_code"] is not None for p in s["processes"])  # no orphans left running
+
+
+def _pid_of(run_dir, role, ident):
+    import json
+
+    try:
+        procs = json.loads((run_dir / "processes.json").read_text())
+    except (OSError, ValueError):
+        return 0
+    return next((p["pid"] for p in procs if p["role"] == role and p["id"] == ident), 0)
+
+
+def test_router_topology_runs_the_default_scenario(tmp_path):
+    run = run_fleet(tmp_path / "run", "--router", "--duration", "30")
+    assert run.proc.returncode == 0, run.proc.stderr
+    s = run.summary
+    assert "router" in {p["role"] for p in s["processes"]}
+    assert s["sim_time_s"] == pytest.approx(30.0)
+    assert s["messages"]["by_class"]["published"]["cmd"] == 3 * 301
+
+
+def test_realtime_mode_follows_the_wall_clock(tmp_path):
+    run = run_fleet(tmp_path / "run", "--mode", "realtime", "--duration", "3")
+    assert run.proc.returncode == 0, run.proc.stderr
+    s = run.summary
+    assert s["mode"] == "realtime"
+    assert s["speed_ratio"] == pytest.approx(1.0, abs=0.1)
+    assert s["wall_time_s"] >= 3.0
+
+
+def test_commands_answer_every_tick_in_lockstep(default_run):
+    with open(default_run.run_dir / "run.mcap", "rb") as fh:
+        run = _run_id(default_run)
+        ticks = [decode(m.data, Command).tick for _, _, m in
+                 make_reader(fh).iter_messages(topics=[f"shoal/{run}/vehicle/2/cmd"])]
+    assert sorted(ticks) == list(range(601))
+    assert np.all(np.diff(sorted(ticks)) == 1)
+
+
+def test_decode_error_is_what_garbage_raises():
+    with pytest.raises(DecodeError):
+        decode(b"\xff\x00junk")
