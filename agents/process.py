@@ -17,8 +17,16 @@ import numpy as np
 
 from agents.controller import ControlOutput, Neighbour, Observation, TargetReport
 from agents.controllers import make_controller
-from proto import (Command, Diagnostics, Event, Obstacles, PathInfo, Priorities,
-                   TargetState, VehicleState)
+from proto import (
+    Command,
+    Diagnostics,
+    Event,
+    Obstacles,
+    PathInfo,
+    Priorities,
+    TargetState,
+    VehicleState,
+)
 from shoal.net import LinkModel, links_from_scenario
 from shoal.node import Node, SeriesLog
 

@@ -1,9 +1,9 @@
 """The key space of one run. Every key a Shoal process uses is built here (docs/protocol.md).
 
-    shoal/<run>/clock                          world -> all      Clock (lockstep tick / realtime time)
+    shoal/<run>/clock                          world -> all      Clock (tick, sim time)
     shoal/<run>/vehicle/<id>/state             world -> agent    VehicleState (measured)
     shoal/<run>/vehicle/<id>/cmd               agent -> world    Command (tagged with the tick)
-    shoal/<run>/vehicle/<id>/path              agent -> agents   PathInfo (path variable, pose, control)
+    shoal/<run>/vehicle/<id>/path              agent -> agents   PathInfo (gamma, pose, control)
     shoal/<run>/vehicle/<id>/diag              agent -> recorder Diagnostics
     shoal/<run>/target/<id>/state              world -> agents   TargetState (lossy, <= 1 Hz)
     shoal/<run>/obstacles                      world -> agents   Obstacles (detections)

@@ -165,7 +165,7 @@ class Command(Message):
 @_register
 @dataclass
 class PathInfo(Message):
-    """What a vehicle tells its neighbours: path variable, its rate, pose and control (Assumption 5)."""
+    """What a vehicle tells neighbours: path variable, its rate, pose, control (Assumption 5)."""
 
     KIND: ClassVar[str] = "path"
     id: int = _f("int", lo=1)

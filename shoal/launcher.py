@@ -132,7 +132,8 @@ class Launcher:
 
     def child(self, role: str, ident: int, args: list[str]) -> Child:
         argv = [sys.executable, "-m", "shoal", *args]
-        c = Child(role, ident, argv, self.run_dir / "logs" / f"{role}{'-' + str(ident) if ident else ''}.log")
+        name = role + (f"-{ident}" if ident else "")
+        c = Child(role, ident, argv, self.run_dir / "logs" / f"{name}.log")
         self.children.append(c)
         return c
 

@@ -23,7 +23,7 @@ SECTIONS: dict[str, dict[str, Any]] = {
         "name": "",
         "duration": 120.0,  # s of sim time
         "control_rate": 10.0,  # Hz
-        "physics_rate": 50.0,  # Hz, RK4 steps; an integer multiple of control_rate
+        "physics_rate": 20.0,  # Hz, RK4 steps; an integer multiple of control_rate
         "mode": "lockstep",  # or "realtime"
         "seed": 0,
         "lockstep_timeout": 2.0,  # wall s the world waits for a command before the failsafe

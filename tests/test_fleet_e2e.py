@@ -5,9 +5,9 @@ import signal
 
 import numpy as np
 import pytest
+from fleet import run_fleet, run_info, start_fleet, wait_for
 from mcap.reader import make_reader
 
-from fleet import SCENARIOS, run_fleet, run_info, start_fleet, wait_for
 from proto import Command, DecodeError, VehicleState, decode
 
 pytestmark = pytest.mark.e2e

@@ -5,9 +5,22 @@ import math
 import msgpack
 import pytest
 
-from proto import (SCHEMA_VERSION, Clock, Command, DecodeError, Diagnostics, Event,
-                   FleetControl, Obstacles, PathInfo, Priorities, TargetState, VehicleState,
-                   decode, encode)
+from proto import (
+    SCHEMA_VERSION,
+    Clock,
+    Command,
+    DecodeError,
+    Diagnostics,
+    Event,
+    FleetControl,
+    Obstacles,
+    PathInfo,
+    Priorities,
+    TargetState,
+    VehicleState,
+    decode,
+    encode,
+)
 from proto.keys import Keys, key_class, vehicle_id_of
 
 MESSAGES = [

@@ -4,10 +4,10 @@ import subprocess
 import sys
 
 import pytest
+from fleet import ROOT, SCENARIOS
 
 from shoal import scenario
 from shoal.errors import ScenarioError
-from fleet import ROOT, SCENARIOS
 
 GOOD = """
 [run]

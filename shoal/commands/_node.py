@@ -12,7 +12,8 @@ from shoal.errors import ShoalError
 from shoal.node import Node, add_node_arguments
 
 
-def node_parser(sub: argparse._SubParsersAction, name: str, help_text: str) -> argparse.ArgumentParser:
+def node_parser(sub: argparse._SubParsersAction, name: str,
+                help_text: str) -> argparse.ArgumentParser:
     parser = sub.add_parser(name, help=help_text, description=help_text)
     add_node_arguments(parser)
     return parser
