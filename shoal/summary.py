@@ -123,13 +123,24 @@ def qp(d: RunData) -> dict[str, Any]:
                    "p99_us": _num(np.percentile(t, 99)) if t.size else 0.0}}
 
 
-SECTIONS: list[Callable[[RunData], dict[str, Any]]] = [basic, vehicles, messages, qp]
+from shoal.summary_mpf import coordination, links, mpf_vehicles  # noqa: E402  (issue 7)
+
+SECTIONS: list[Callable[[RunData], dict[str, Any]]] = [basic, vehicles, messages, qp,
+                                                       mpf_vehicles, coordination, links]
 
 
 def build_summary(d: RunData) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for section in SECTIONS:
-        out.update(section(d))
+        part = section(d)
+        if "vehicles" in part and "vehicles" in out:  # a section adds keys to vehicle rows
+            rows = {r["id"]: r for r in out["vehicles"]}
+            for r in part.pop("vehicles"):
+                if r["id"] in rows:
+                    rows[r["id"]].update(r)
+                else:
+                    out["vehicles"].append(r)
+        out.update(part)
     return out
 
 
