@@ -173,3 +173,29 @@ def test_commands_answer_every_tick_in_lockstep(default_run):
 def test_decode_error_is_what_garbage_raises():
     with pytest.raises(DecodeError):
         decode(b"\xff\x00junk")
+
+
+def test_ctrl_c_stops_every_process_and_keeps_the_recording(tmp_path):
+    import json
+
+    out = tmp_path / "run"
+    proc = start_fleet(out, "--duration", "100000")
+    info = run_info(out)
+    from shoal.transport import ZenohBus, ZenohOptions
+
+    ticks = []
+    bus = ZenohBus(ZenohOptions(connect=[info["endpoint"]]))
+    bus.subscribe(f"shoal/{info['run_id']}/clock", lambda k, p: ticks.append(p))
+    wait_for(lambda: len(ticks) > 20, "the run to be under way")
+    bus.close()
+    pids = [p["pid"] for p in json.loads((out / "processes.json").read_text())]
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "interrupted" in stderr and "Traceback" not in stderr
+    for pid in pids:  # no orphans
+        assert not os.path.exists(f"/proc/{pid}") or \
+            open(f"/proc/{pid}/stat").read().split()[2] == "Z"
+    s = json.loads((out / "summary.json").read_text())
+    assert 0 < s["sim_time_s"] < 100000
+    with open(out / "run.mcap", "rb") as fh:  # closed cleanly: the summary section is there
+        assert make_reader(fh).get_summary().statistics.message_count > 0
