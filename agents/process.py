@@ -18,6 +18,7 @@ import numpy as np
 from agents.controller import ControlOutput, Neighbour, Observation, TargetReport
 from agents.controllers import make_controller
 from proto import (
+    Clock,
     Command,
     Diagnostics,
     Event,
@@ -31,6 +32,7 @@ from shoal.net import LinkModel, links_from_scenario
 from shoal.node import Node, SeriesLog
 
 SAFE_STOP = np.zeros(2)
+WORLD_GONE_GRACE_S = 5.0  # wall s without the world's token before the agent gives up
 
 
 class Agent:
@@ -63,6 +65,7 @@ class Agent:
         self.qp_infeasible_reported = False
         self.last_u = np.zeros(2)
         self.world_seen = False
+        self.world_up = False
 
     def link(self, name: str) -> LinkModel:
         model = self.links.get(name)
@@ -102,10 +105,23 @@ class Agent:
             self.priorities = {int(k): int(v) for k, v in msg.priorities.items()}
 
     def on_world_alive(self, key: str, up: bool) -> None:
+        self.world_up = up
         if up:
             self.world_seen = True
         elif self.world_seen:
-            self.node.stop.set()  # the world ended the run (or died): nothing left to answer
+            # the world died, or this process was frozen past the lease (docs/faults.md): stop
+            # only if the world's token does not come back within the grace period
+            timer = threading.Timer(WORLD_GONE_GRACE_S, self._world_gone)
+            timer.daemon = True
+            timer.start()
+
+    def _world_gone(self) -> None:
+        if not self.world_up:
+            self.node.stop.set()
+
+    def on_clock(self, key: str, msg: Clock) -> None:
+        if msg.final:
+            self.node.stop.set()  # the world ended the run: nothing left to answer
 
     def _queue(self, t_rx: float, kind: str, msg: Any) -> None:
         self._pending_seq += 1
@@ -206,6 +222,7 @@ def main(node: Node, vid: int) -> int:
     node.subscribe(keys.obstacles, Obstacles, agent.on_obstacles)
     node.subscribe(keys.priorities, Priorities, agent.on_priorities)
     node.subscribe(keys.state(vid), VehicleState, agent.on_state)
+    node.subscribe(keys.clock, Clock, agent.on_clock)
     node.bus.watch_alive(keys.alive("world", 0), agent.on_world_alive)
     node.announce()
     node.stop.wait()

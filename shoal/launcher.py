@@ -4,7 +4,10 @@ everything cleanly, and leave RUN_DIR/{run.mcap, summary.json, scenario.toml}.
 Processes (each its own OS process, own process group, log in RUN_DIR/logs/<name>.log):
 [router] world recorder supervisor agent-1..N [bridge]. Default topology: peers on 127.0.0.1,
 everyone connects to the world's listening port and Zenoh gossip links the rest; `--router`
-starts a Python Zenoh router and every other process is its client.
+starts a Python Zenoh router and every other process is its client, authenticated with
+per-run credentials and limited by access control generated from the scenario
+(shoal/security.py). Faults (`[[faults]]`, `--fault`) are injected at sim time and killed
+processes restarted by the `[restart]` policy (shoal/faults.py, docs/faults.md).
 """
 
 from __future__ import annotations
@@ -18,19 +21,24 @@ import subprocess
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from proto import Clock, DecodeError, Keys, decode
+from proto import Clock, DecodeError, FleetControl, Keys, decode, encode
 from shoal import scenario as scenario_mod
+from shoal import security
 from shoal.errors import ShoalError
+from shoal.faults import Action, Schedule, faults_from_scenario, link_overrides, parse_cli_fault
+from shoal.node import INCARNATION_ENV
 from shoal.summary import RunData, write_summary
 from shoal.transport import ZenohBus, ZenohOptions, free_port
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "default.toml"
 AGENT_EXIT_GRACE_S = 15.0
 STOP_GRACE_S = 20.0
+RESTART_UP_TIMEOUT_S = 60.0  # wall s a restarted process has to declare itself alive
 
 
 class RunFailed(ShoalError):
@@ -45,6 +53,10 @@ class Child:
     log: Path
     proc: subprocess.Popen | None = None
     stopped_by_us: bool = False
+    injected: bool = False  # killed by a fault: its exit is expected
+    frozen: bool = False
+    incarnation: int = 0
+    history: list[dict[str, Any]] = field(default_factory=list)  # earlier incarnations
 
     @property
     def name(self) -> str:
@@ -52,9 +64,23 @@ class Child:
 
     def start(self) -> None:
         self.log.parent.mkdir(parents=True, exist_ok=True)
+        env = {**os.environ, INCARNATION_ENV: str(self.incarnation)}
         with open(self.log, "wb") as fh:
             self.proc = subprocess.Popen(self.argv, stdout=fh, stderr=subprocess.STDOUT,
-                                         stdin=subprocess.DEVNULL, start_new_session=True)
+                                         stdin=subprocess.DEVNULL, start_new_session=True,
+                                         env=env)
+
+    def signal_group(self, sig: int) -> None:
+        if self.proc and self.proc.poll() is None:
+            os.killpg(self.proc.pid, sig)
+
+    def restart(self) -> None:
+        """A new incarnation: own log (logs/<name>@<n>.log) and own stats/series files."""
+        self.history.append(self.record())
+        self.incarnation += 1
+        self.injected = self.frozen = False
+        self.log = self.log.with_name(f"{self.name}@{self.incarnation}.log")
+        self.start()
 
     def last_error(self) -> str:
         try:
@@ -66,6 +92,9 @@ class Child:
     def terminate(self) -> None:
         if self.proc and self.proc.poll() is None:
             self.stopped_by_us = True
+            if self.frozen:
+                self.signal_group(signal.SIGCONT)
+                self.frozen = False
             self.proc.send_signal(signal.SIGTERM)
 
     def kill(self) -> None:
@@ -73,8 +102,14 @@ class Child:
             os.killpg(self.proc.pid, signal.SIGKILL)
 
     def record(self) -> dict[str, Any]:
-        return {"role": self.role, "id": self.ident, "pid": self.proc.pid if self.proc else None,
-                "exit_code": self.proc.returncode if self.proc else None}
+        out = {"role": self.role, "id": self.ident, "pid": self.proc.pid if self.proc else None,
+               "exit_code": self.proc.returncode if self.proc else None}
+        if self.incarnation or self.injected:
+            out.update(incarnation=self.incarnation, fault_killed=self.injected)
+        return out
+
+    def records(self) -> list[dict[str, Any]]:
+        return [*self.history, self.record()]
 
 
 @dataclass
@@ -90,6 +125,9 @@ class RunOptions:
     listen: list[str] = field(default_factory=list)
     mavlink: str | None = None
     quiet: bool = False
+    faults: list[str] = field(default_factory=list)  # --fault inline tables
+    auth: bool = True  # router topology: authentication + access control
+    credentials: Path | None = None  # user:password file (default: generated per run)
 
 
 def make_run_dir(name: str, out: Path | None) -> tuple[str, Path]:
@@ -113,9 +151,29 @@ class Launcher:
         if opts.mode is not None:
             sets.append(f'run.mode="{opts.mode}"')
         self.scenario = scenario_mod.load(opts.scenario, sets)
+        self.scenario["faults"] += [parse_cli_fault(f) for f in opts.faults]
+        try:
+            self.faults = faults_from_scenario(self.scenario)
+        except scenario_mod.ScenarioError as exc:
+            raise exc.in_file(str(opts.scenario)) from None
         self.run_id, self.run_dir = make_run_dir(self.scenario["name"], opts.out)
         self.scenario_file = self.run_dir / "scenario.toml"
-        scenario_mod.dump(self.scenario, self.scenario_file)
+        # link faults become network.overrides for the agents' link emulation; the file the
+        # processes read keeps only the process faults, so it re-runs to the same schedule
+        run_scenario = dict(self.scenario, network=dict(self.scenario["network"]))
+        run_scenario["network"]["overrides"] = [*self.scenario["network"]["overrides"],
+                                                *link_overrides(self.faults)]
+        run_scenario["faults"] = [t for t, f in zip(self.scenario["faults"], self.faults,
+                                                    strict=True) if f.kind in ("kill", "freeze")]
+        scenario_mod.dump(run_scenario, self.scenario_file)
+        self.schedule = Schedule(self.faults, self.scenario)
+        self.fault_log: list[dict[str, Any]] = []
+        self.due: deque[Action] = deque()
+        self.waiting_up: dict[str, tuple[Child, float]] = {}  # alive key -> (child, deadline)
+        self.alive: set[str] = set()
+        self.paused_by_us = False
+        self.wake = threading.Event()
+        self.creds: security.FleetCredentials | None = None
         self.children: list[Child] = []
         self.progress_t = 0.0
         self.final = threading.Event()
@@ -131,6 +189,8 @@ class Launcher:
         return ["--listen", local] + extra, ["--connect", local] + extra
 
     def child(self, role: str, ident: int, args: list[str]) -> Child:
+        if self.creds is not None and role != "router":
+            args = [*args, *self.creds.user_args(f"{role}-{ident}" if ident else role)]
         argv = [sys.executable, "-m", "shoal", *args]
         name = role + (f"-{ident}" if ident else "")
         c = Child(role, ident, argv, self.run_dir / "logs" / f"{name}.log")
@@ -143,7 +203,16 @@ class Launcher:
         common = ["--run", self.run_id, "--scenario", str(self.scenario_file),
                   "--run-dir", str(self.run_dir)]
         if self.opts.router:
-            self.child("router", 0, ["router", "--listen", f"tcp/127.0.0.1:{port}"])
+            router_args = ["router", "--listen", f"tcp/127.0.0.1:{port}"]
+            if self.opts.auth:
+                users = security.fleet_users(scenario_mod.vehicle_ids(self.scenario),
+                                             bool(self.opts.mavlink))
+                self.creds = security.prepare(self.run_dir, users, self.opts.credentials)
+                security.write_acl(self.run_dir / "acl.json",
+                                   security.acl_config(self.run_id, users))
+                router_args += ["--dictionary-file", str(self.creds.dictionary_file),
+                                "--acl-file", str(self.run_dir / "acl.json")]
+            self.child("router", 0, router_args)
             first = rest
         waits = ["--wait-for", "recorder/0", "--wait-for", "supervisor/0"]
         if self.opts.mavlink:
@@ -159,10 +228,13 @@ class Launcher:
             self.child("bridge", 0, [*bridge_argv(self.opts.mavlink), *common, *rest])
         (self.run_dir / "run.json").write_text(json.dumps(
             {"run_id": self.run_id, "endpoint": f"tcp/127.0.0.1:{port}",
-             "mode": "client" if self.opts.router else "peer"}, indent=1))
+             "mode": "client" if self.opts.router else "peer",
+             "auth": self.creds is not None}, indent=1))
         self.watch_opts = ZenohOptions(
             mode="client" if self.opts.router else "peer",
-            connect=[f"tcp/127.0.0.1:{port}", *self.opts.connect])
+            connect=[f"tcp/127.0.0.1:{port}", *self.opts.connect],
+            user="launcher" if self.creds else None,
+            password=self.creds.passwords["launcher"] if self.creds else None)
 
     # --- running ---
     def by_role(self, role: str) -> list[Child]:
@@ -174,8 +246,80 @@ class Launcher:
         except DecodeError:
             return
         self.progress_t = msg.t
+        due = self.schedule.due(msg.t) if not msg.final else []
+        if due:
+            self.due.extend(due)
+            self.wake.set()
         if msg.final:
             self.final.set()
+            self.wake.set()
+
+    def on_alive(self, key: str, up: bool) -> None:
+        (self.alive.add if up else self.alive.discard)(key)
+        if up and key in self.waiting_up:
+            self.wake.set()
+
+    # --- faults ---
+    def find(self, process: str) -> Child | None:
+        return next((c for c in self.children if c.name == process), None)
+
+    def execute(self, action: Action, watcher: ZenohBus) -> None:
+        c = self.find(action.process)
+        entry = {"t": round(self.progress_t, 3), "at": action.t, "action": action.what,
+                 "process": action.process}
+        if c is None or c.proc is None:
+            entry["skipped"] = "no such process in this run"
+        elif action.what == "kill":
+            entry["pid"] = c.proc.pid
+            c.injected = True
+            c.signal_group(signal.SIGKILL)
+            c.proc.wait()
+        elif action.what == "restart":
+            if self.run_lockstep():
+                self.control(watcher, "pause")  # sim time waits while the process boots
+            c.restart()
+            entry.update(pid=c.proc.pid, incarnation=c.incarnation)
+            self.write_processes()
+            self.waiting_up[Keys(self.run_id).alive(c.role, c.ident)] = (
+                c, time.monotonic() + RESTART_UP_TIMEOUT_S)
+        elif action.what in ("stop", "cont"):
+            entry["pid"] = c.proc.pid
+            c.signal_group(signal.SIGSTOP if action.what == "stop" else signal.SIGCONT)
+            c.frozen = action.what == "stop"
+        self.fault_log.append(entry)
+
+    def run_lockstep(self) -> bool:
+        return self.scenario["run"]["mode"] == "lockstep"
+
+    def control(self, watcher: ZenohBus, action: str) -> None:
+        watcher.publish(Keys(self.run_id).control, encode(FleetControl(action=action,
+                                                                       source="launcher")))
+        self.paused_by_us = action == "pause"
+
+    def service_faults(self, watcher: ZenohBus) -> Child | None:
+        """Run due actions; resume the clock once every restarted process is alive again.
+        Returns a restarted child that never came up."""
+        while self.due:
+            self.execute(self.due.popleft(), watcher)
+        now = time.monotonic()
+        for key, (c, deadline) in list(self.waiting_up.items()):
+            if key in self.alive:
+                del self.waiting_up[key]
+                self.fault_log.append({"t": round(self.progress_t, 3), "action": "up",
+                                       "process": c.name, "incarnation": c.incarnation})
+            elif now > deadline:
+                return c
+        if self.paused_by_us and not self.waiting_up:
+            self.control(watcher, "resume")
+        return None
+
+    def write_processes(self) -> None:
+        (self.run_dir / "processes.json").write_text(json.dumps(
+            [c.record() for c in self.children], indent=1))
+
+    def write_fault_log(self) -> None:
+        (self.run_dir / "faults.json").write_text(json.dumps(
+            {"planned": [f.as_dict() for f in self.faults], "log": self.fault_log}, indent=1))
 
     def show_progress(self, wall0: float, last: list[float]) -> None:
         if self.opts.quiet:
@@ -193,7 +337,7 @@ class Launcher:
     def failed_child(self, world_done: bool) -> Child | None:
         for c in self.children:
             code = c.proc.poll() if c.proc else None
-            if code is None or c.stopped_by_us:
+            if code is None or c.stopped_by_us or c.injected:
                 continue
             if code != 0:
                 return c
@@ -213,18 +357,19 @@ class Launcher:
         try:
             for c in self.children:
                 c.start()
-            (self.run_dir / "processes.json").write_text(json.dumps(
-                [c.record() for c in self.children], indent=1))
+            self.write_processes()
             watcher = ZenohBus(self.watch_opts)
+            watcher.watch_alive(Keys(self.run_id).alive_all, self.on_alive)
             watcher.subscribe(Keys(self.run_id).clock, self.on_clock)
             world = self.by_role("world")[0]
             last = [-1e9]
             while world.proc.poll() is None:
-                failure = self.failed_child(False)
+                failure = self.failed_child(False) or self.service_faults(watcher)
                 if failure:
                     break
                 self.show_progress(wall0, last)
-                self.final.wait(0.2)
+                self.wake.wait(0.2)
+                self.wake.clear()
             if failure is None and world.proc.returncode not in (0, None):
                 failure = world
             if failure is None:
@@ -239,8 +384,13 @@ class Launcher:
             if watcher is not None:
                 watcher.close()
         wall = time.monotonic() - wall0
-        summary = write_summary(RunData.load(self.run_dir, self.scenario,
-                                             [c.record() for c in self.children], wall))
+        self.write_fault_log()
+        if any(c.role == "recorder" and (c.incarnation or c.injected) for c in self.children):
+            from shoal.recover import recover
+
+            recover(self.run_dir)
+        records = [r for c in self.children for r in c.records()]
+        summary = write_summary(RunData.load(self.run_dir, self.scenario, records, wall))
         self.summary = summary
         if interrupted:
             print(f"shoal run: interrupted; partial results in {self.run_dir}", file=sys.stderr)
@@ -250,7 +400,7 @@ class Launcher:
             raise RunFailed(f"{failure.name} (pid {failure.proc.pid}) exited with code {code}: "
                             f"{failure.last_error() or 'no output'} (log: {failure.log}); "
                             f"results so far in {self.run_dir}")
-        bad = [c for c in self.children if c.proc.returncode not in (0,)]
+        bad = [c for c in self.children if c.proc.returncode not in (0,) and not c.injected]
         if bad:
             c = bad[0]
             raise RunFailed(f"{c.name} (pid {c.proc.pid}) exited with code {c.proc.returncode}: "

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import threading
@@ -18,6 +19,8 @@ import numpy as np
 from proto import DecodeError, Keys, Message, decode, encode, key_class
 from shoal import scenario as scenario_mod
 from shoal.transport import ZenohBus, add_zenoh_arguments, options_from_args
+
+INCARNATION_ENV = "SHOAL_INCARNATION"  # set by the launcher: 1, 2, ... for restarts
 
 
 def add_node_arguments(parser: argparse.ArgumentParser) -> None:
@@ -61,6 +64,9 @@ class Node:
     def __init__(self, role: str, ident: int, args: argparse.Namespace) -> None:
         self.role, self.ident = role, ident
         self.name = f"{role}" + (f"-{ident}" if ident else "")
+        # a process restarted by the launcher (docs/faults.md) writes its own files
+        self.incarnation = int(os.environ.get(INCARNATION_ENV, "0") or 0)
+        self.out_name = self.name + (f"@{self.incarnation}" if self.incarnation else "")
         self.scenario = scenario_mod.load(args.scenario, features=False)
         self.keys = Keys(args.run)
         self.run_dir = Path(args.run_dir) if args.run_dir else None
@@ -102,12 +108,13 @@ class Node:
         if self.run_dir is None:
             return
         (self.run_dir / "stats").mkdir(parents=True, exist_ok=True)
-        stats = {"role": self.role, "id": self.ident, "cpu_s": time.process_time(),
+        stats = {"role": self.role, "id": self.ident, "incarnation": self.incarnation,
+                 "cpu_s": time.process_time(),
                  **self.counters.as_dict(), **(extra or {})}
-        (self.run_dir / "stats" / f"{self.name}.json").write_text(json.dumps(stats, indent=1))
+        (self.run_dir / "stats" / f"{self.out_name}.json").write_text(json.dumps(stats, indent=1))
         if series is not None:
             (self.run_dir / "series").mkdir(parents=True, exist_ok=True)
-            np.savez(self.run_dir / "series" / f"{self.name}.npz", **series)
+            np.savez(self.run_dir / "series" / f"{self.out_name}.npz", **series)
 
     def close(self) -> None:
         self.bus.close()

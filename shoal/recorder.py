@@ -87,7 +87,9 @@ def main(node: Node) -> int:
     if node.run_dir is None:
         raise SystemExit("recorder: --run-dir is required")
     node.run_dir.mkdir(parents=True, exist_ok=True)
-    rec = Recorder(node, node.run_dir / "run.mcap")
+    # a restarted recorder writes a new segment; the launcher merges them (shoal recover)
+    name = f"run.{node.incarnation}.mcap" if node.incarnation else "run.mcap"
+    rec = Recorder(node, node.run_dir / name)
     node.bus.subscribe(node.keys.all, rec.on_sample)
     node.announce()
     while not node.stop.wait(0.5):  # a timed wait keeps SIGTERM/SIGINT handling live

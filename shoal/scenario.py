@@ -58,6 +58,13 @@ SECTIONS: dict[str, dict[str, Any]] = {
     "recorder": {
         "foxglove": True,
     },
+    "restart": {  # launcher restart policy per role after a fault kill (docs/faults.md)
+        "agent": True,
+        "supervisor": True,
+        "recorder": True,  # into a new segment; run.mcap is rebuilt at the end
+        "bridge": True,
+        "delay_s": 2.0,  # sim s from the kill to the restart (a kill's restart_after wins)
+    },
     "cpf": {  # safe cooperative path following, thesis sec. 4.3 (docs/cpf.md)
         "safety_distance": 1.0,  # D_s, m (thesis: unstated)
     },
@@ -256,11 +263,13 @@ def load(path: str | Path, sets: list[str] | None = None, features: bool = True)
 def validate_features(scenario: dict[str, Any]) -> None:
     """Build every vehicle's controller once, so a bad parameter fails before any process starts."""
     from agents.controllers import make_controller
+    from shoal.faults import faults_from_scenario
     from shoal.net import links_from_scenario
     from simworld.perception import obstacles_from_scenario
     from simworld.target import target_from_table
 
     links_from_scenario(scenario)
+    faults_from_scenario(scenario)
     obstacles_from_scenario(scenario)
     for i, t in enumerate(scenario["targets"]):
         target_from_table(t, f"targets[{i}]")

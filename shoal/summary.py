@@ -34,6 +34,7 @@ class RunData:
         for f in sorted((run_dir / "series").glob("*.npz")):
             with np.load(f) as z:
                 data.series[f.stem] = {k: z[k] for k in z.files}
+        merge_incarnations(data.series)  # restarted processes (docs/faults.md)
         return data
 
     @property
@@ -123,10 +124,12 @@ def qp(d: RunData) -> dict[str, Any]:
                    "p99_us": _num(np.percentile(t, 99)) if t.size else 0.0}}
 
 
+from shoal.summary_faults import fault_summary, merge_incarnations  # noqa: E402  (issue 6)
 from shoal.summary_mpf import coordination, links, mpf_vehicles  # noqa: E402  (issue 7)
 
 SECTIONS: list[Callable[[RunData], dict[str, Any]]] = [basic, vehicles, messages, qp,
-                                                       mpf_vehicles, coordination, links]
+                                                       mpf_vehicles, coordination, links,
+                                                       fault_summary]
 
 
 def build_summary(d: RunData) -> dict[str, Any]:

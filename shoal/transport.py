@@ -87,9 +87,22 @@ def options_from_args(args: argparse.Namespace) -> ZenohOptions:
     password = None
     if getattr(args, "zenoh_password_file", None):
         with open(args.zenoh_password_file) as fh:
-            password = fh.read().strip()
+            password = password_for(fh.read(), args.zenoh_user)
     return ZenohOptions(mode=args.zenoh_mode, connect=list(args.connect),
                         listen=list(args.listen), user=args.zenoh_user, password=password)
+
+
+def password_for(text: str, user: str | None) -> str:
+    """A password file holds the password, or `user:password` lines (a fleet credentials
+    file, e.g. a compose secret): then the line of `user`."""
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip() and not ln.startswith("#")]
+    if len(lines) == 1 and ":" not in lines[0]:
+        return lines[0]
+    for ln in lines:
+        name, sep, pw = ln.partition(":")
+        if sep and name == user:
+            return pw
+    raise ValueError(f"no password for user {user!r} in the password file")
 
 
 def free_port() -> int:

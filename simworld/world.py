@@ -7,6 +7,11 @@ physics rate, repeat. Realtime: step with the wall clock on the latest commands.
 
 Failsafe for a vehicle whose commands stop: hold its last command for world.failsafe_hold_s of
 sim time, then command zero (stop). Every failsafe start is reported as an Event.
+
+A vehicle that let one lockstep wait time out (frozen, hung) is not waited for again until it
+answers (any Command from it, even a late one), so one silent process costs the fleet one
+timeout, not one per tick. A vehicle whose agent's liveliness token comes back after vanishing
+(a restart) is timed until its first applied command: stats `rejoins` (docs/faults.md).
 """
 
 from __future__ import annotations
@@ -76,12 +81,18 @@ class World:
         self.cond = threading.Condition()
         self.paused = False
         self.log = SeriesLog()
+        self.unresponsive: set[int] = set()
+        self.timeouts = 0
+        self.down: set[int] = set()  # agents whose token vanished
+        self.rejoining: dict[int, float] = {}  # vid -> sim t its token came back
+        self.rejoins: list[dict[str, Any]] = []
 
     # --- callbacks (Zenoh threads): decode already done by Node, keep them short ---
     def on_cmd(self, key: str, msg: Command) -> None:
         with self.cond:
             if msg.id not in self.ids:
                 return
+            self.unresponsive.discard(msg.id)  # it answers again: wait for it again
             if msg.tick != self.tick:
                 self.late_commands += 1
                 return
@@ -93,6 +104,15 @@ class World:
         role_id = "/".join(key.split("/")[-2:])
         with self.cond:
             (self.alive.add if up else self.alive.discard)(role_id)
+            role, _, ident = role_id.partition("/")
+            if role == "agent" and ident.isdigit() and int(ident) in self.ids:
+                vid = int(ident)
+                if not up:
+                    self.down.add(vid)
+                elif vid in self.down:
+                    self.down.discard(vid)
+                    self.unresponsive.discard(vid)
+                    self.rejoining[vid] = max(self.tick, 0) * self.dt
             self.cond.notify_all()
 
     def on_control(self, key: str, msg: FleetControl) -> None:
@@ -107,7 +127,8 @@ class World:
         self.event("info", f"fleet {msg.action} requested by {msg.source or 'unknown'}")
 
     def _live_agents(self) -> set[int]:
-        return {vid for vid in self.ids if f"agent/{vid}" in self.alive}
+        return {vid for vid in self.ids
+                if f"agent/{vid}" in self.alive and vid not in self.unresponsive}
 
     def _all_in(self) -> bool:
         return self._live_agents() <= set(self.cmds)
@@ -166,6 +187,9 @@ class World:
             if cmd is not None:
                 self.u[i] = cmd.u
                 self.last_cmd_t[i] = t
+                if vid in self.rejoining:
+                    self.rejoins.append({"id": vid, "t_alive": self.rejoining.pop(vid),
+                                         "t_applied": t})
                 self.failsafe[i] = False
                 continue
             if not self.failsafe[i]:
@@ -207,9 +231,8 @@ class World:
         wall0 = self.wall0 = time.monotonic()
         for k in range(self.ticks + 1):
             t = k * self.dt
+            wall0 += self.hold(k)
             with self.cond:
-                while self.paused and not self.node.stop.is_set():
-                    self.cond.wait(0.2)
                 self.tick = k
                 self.cmds = {}
             if self.node.stop.is_set():
@@ -227,8 +250,10 @@ class World:
                     self.tick = k  # accept the latest commands for this tick
             else:
                 with self.cond:
-                    self.cond.wait_for(lambda: self._all_in() or self.node.stop.is_set(),
-                                       timeout)
+                    if not self.cond.wait_for(lambda: self._all_in() or self.node.stop.is_set(),
+                                              timeout):
+                        self.timeouts += 1
+                        self.unresponsive |= self._live_agents() - set(self.cmds)
             with self.cond:
                 self.apply_commands(t)
                 self.tick = -1
@@ -237,6 +262,19 @@ class World:
         self.node.publish(self.node.keys.clock,
                           Clock(tick=max(self.tick, 0), t=min(k, self.ticks) * self.dt,
                                 dt=self.dt, final=True))
+
+    def hold(self, k: int) -> float:
+        """While paused: re-publish the last Clock with paused=True every PAUSED_CLOCK_S (wall),
+        so the ground station and the recording show the clock holding. Returns the wall time
+        held, which realtime mode adds to its schedule (no catch-up burst after a resume)."""
+        held0 = time.monotonic()
+        last = max(k - 1, 0)
+        with self.cond:
+            while self.paused and not self.node.stop.is_set():
+                self.node.publish(self.node.keys.clock,
+                                  Clock(tick=last, t=last * self.dt, dt=self.dt, paused=True))
+                self.cond.wait(PAUSED_CLOCK_S)
+        return time.monotonic() - held0
 
     def outputs(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         series = self.log.arrays()
@@ -249,6 +287,8 @@ class World:
             "failsafe_ticks": dict(zip(map(str, self.ids), self.failsafe_ticks.tolist(),
                                        strict=True)),
             "late_commands": self.late_commands,
+            "lockstep_timeouts": self.timeouts,
+            "rejoins": self.rejoins,
             "loop_wall_s": getattr(self, "loop_wall_s", 0.0),
             "safety": self.monitor.summary() if self.monitor is not None else None,
         }

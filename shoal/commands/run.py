@@ -30,6 +30,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mavlink", metavar="URL", help="start the MAVLink bridge, e.g. "
                                                     "udpout:127.0.0.1:14550")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--fault", dest="faults", action="append", default=[], metavar="TABLE",
+                   help='inject a fault, an inline [[faults]] table, e.g. '
+                        '\'kind="kill", process="agent-2", at=30\' (repeatable; docs/faults.md)')
+    p.add_argument("--credentials", type=Path, metavar="FILE",
+                   help="user:password lines for the router topology (default: generated "
+                        "per run into RUN_DIR/credentials/)")
+    p.add_argument("--no-auth", dest="auth", action="store_false",
+                   help="router topology without authentication and access control")
     p.set_defaults(func=_run)
 
 
@@ -37,7 +45,8 @@ def _run(args: argparse.Namespace) -> int:
     opts = RunOptions(scenario=args.scenario, sets=args.sets, duration=args.duration,
                       seed=args.seed, mode=args.mode, out=args.out, router=args.router,
                       connect=args.connect, listen=args.listen, mavlink=args.mavlink,
-                      quiet=args.quiet)
+                      quiet=args.quiet, faults=args.faults, auth=args.auth,
+                      credentials=args.credentials)
     launcher = Launcher(opts)
     code = launcher.run()
     if code == 0:

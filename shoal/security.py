@@ -1,0 +1,147 @@
+"""Fleet membership and access control for the router topology (docs/faults.md, security).
+
+Zenoh's own `transport/auth/usrpwd` authenticates every session at the router against a
+`dictionary_file` of `user:password` lines; Zenoh's `access_control` on the router, generated
+here from the scenario, decides which user may put on which key (default deny):
+
+    world        clock, vehicle/*/state, target/*/state, obstacles, events
+    agent-<id>   vehicle/<id>/cmd, vehicle/<id>/path, vehicle/<id>/diag, events
+    supervisor   supervisor/priorities, events
+    bridge, launcher   control, events
+    recorder     events
+
+Everyone may subscribe, query and hold liveliness tokens under shoal/<run>/**, and the router
+forwards (egress) every put. Credentials are generated per run (secrets.token_urlsafe) into
+RUN_DIR/credentials/ (directory 0700, files 0600) or read from a `user:password` file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from shoal.errors import ShoalError
+
+NON_PUT = ["declare_subscriber", "declare_queryable", "query", "reply", "liveliness_token",
+           "declare_liveliness_subscriber", "liveliness_query"]
+
+
+class CredentialsError(ShoalError):
+    exit_code = 2
+
+
+def fleet_users(vehicle_ids: list[int], bridge: bool) -> list[str]:
+    users = ["world", "supervisor", "recorder", "launcher"] + [f"agent-{v}" for v in vehicle_ids]
+    return users + (["bridge"] if bridge else [])
+
+
+def put_keys(user: str, run: str) -> list[str]:
+    root = f"shoal/{run}"
+    own = {
+        "world": ["clock", "vehicle/*/state", "target/*/state", "obstacles"],
+        "supervisor": ["supervisor/priorities"],
+        "bridge": ["control"],
+        "launcher": ["control"],
+        "recorder": [],
+    }.get(user)
+    if own is None:
+        vid = user.removeprefix("agent-")
+        own = [f"vehicle/{vid}/{k}" for k in ("cmd", "path", "diag")]
+    return [f"{root}/{k}" for k in [*own, "events"]]
+
+
+def acl_config(run: str, users: list[str]) -> dict[str, Any]:
+    """The router's `access_control` table (Zenoh 1.x shape)."""
+    root = f"shoal/{run}/**"
+    rules: list[dict[str, Any]] = [
+        {"id": "fleet-declare", "permission": "allow", "flows": ["ingress", "egress"],
+         "messages": NON_PUT, "key_exprs": [root]},
+        {"id": "fleet-forward", "permission": "allow", "flows": ["egress"],
+         "messages": ["put", "delete"], "key_exprs": [root]},
+    ]
+    subjects: list[dict[str, Any]] = [{"id": "fleet", "usernames": list(users)}]
+    policies: list[dict[str, Any]] = [{"rules": ["fleet-declare", "fleet-forward"],
+                                       "subjects": ["fleet"]}]
+    for u in users:
+        rules.append({"id": f"put-{u}", "permission": "allow", "flows": ["ingress"],
+                      "messages": ["put"], "key_exprs": put_keys(u, run)})
+        subjects.append({"id": f"user-{u}", "usernames": [u]})
+        policies.append({"rules": [f"put-{u}"], "subjects": [f"user-{u}"]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules,
+            "subjects": subjects, "policies": policies}
+
+
+def router_extra(dictionary_file: Path, acl: dict[str, Any] | None) -> dict[str, Any]:
+    extra: dict[str, Any] = {"transport/auth/usrpwd/dictionary_file": str(dictionary_file)}
+    if acl is not None:
+        extra["access_control"] = acl
+    return extra
+
+
+def read_credentials(path: Path) -> dict[str, str]:
+    """`user:password` lines (blank lines and # comments ignored)."""
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise CredentialsError(f"{path}: cannot read credentials: {exc.strerror}") from None
+    out: dict[str, str] = {}
+    for n, line in enumerate(text.splitlines(), 1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        user, sep, pw = line.partition(":")
+        if not sep or not user or not pw:
+            raise CredentialsError(f"{path}:{n}: expected user:password")
+        out[user] = pw
+    return out
+
+
+@dataclass
+class FleetCredentials:
+    passwords: dict[str, str]
+    directory: Path
+
+    def password_file(self, user: str) -> Path:
+        return self.directory / f"{user}.password"
+
+    @property
+    def dictionary_file(self) -> Path:
+        return self.directory / "dictionary"
+
+    def user_args(self, user: str) -> list[str]:
+        return ["--zenoh-user", user, "--zenoh-password-file", str(self.password_file(user))]
+
+
+def _write_private(path: Path, text: str) -> None:
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.chmod(path, 0o600)
+
+
+def prepare(run_dir: Path, users: list[str], source: Path | None) -> FleetCredentials:
+    """Generate (or read from `source`) one password per user into RUN_DIR/credentials/."""
+    if source is not None:
+        given = read_credentials(source)
+        missing = [u for u in users if u not in given]
+        if missing:
+            raise CredentialsError(f"{source}: no password for {', '.join(missing)}")
+        passwords = {u: given[u] for u in users}
+    else:
+        passwords = {u: secrets.token_urlsafe(18) for u in users}
+    directory = run_dir / "credentials"
+    directory.mkdir(mode=0o700, exist_ok=True)
+    os.chmod(directory, 0o700)
+    creds = FleetCredentials(passwords, directory)
+    _write_private(creds.dictionary_file, "".join(f"{u}:{p}\n" for u, p in passwords.items()))
+    for u, p in passwords.items():
+        _write_private(creds.password_file(u), p + "\n")
+    return creds
+
+
+def write_acl(path: Path, acl: dict[str, Any]) -> None:
+    path.write_text(json.dumps(acl, indent=1))

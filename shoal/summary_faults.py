@@ -1,0 +1,50 @@
+"""Summary keys of fault runs (docs/summary.md, "Faults and restarts"): `faults`, `restarts`,
+`rejoin_time_s`, and the merging of restarted processes' files (<name>@<n>) into one series."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+
+
+def merge_incarnations(series: dict[str, dict[str, np.ndarray]]) -> None:
+    """Append each restarted process's series (`agent-2@1`, ...) to its base name's, in order
+    (a SIGKILLed incarnation leaves none), so per-vehicle sections see the whole run."""
+    for name in sorted((n for n in series if "@" in n), key=lambda n: int(n.split("@")[1])):
+        base = name.split("@")[0]
+        part = series.pop(name)
+        if base not in series:
+            series[base] = part
+            continue
+        old = series[base]
+        series[base] = {k: np.concatenate([old[k], part[k]]) for k in old
+                        if k in part and old[k].shape[1:] == part[k].shape[1:]}
+
+
+def fault_summary(d: Any) -> dict[str, Any]:
+    path = d.run_dir / "faults.json"
+    if not path.exists():
+        return {"faults": [], "restarts": [], "rejoin_time_s": []}
+    data = json.loads(path.read_text())
+    log = data.get("log", [])
+    rejoins = list(d.world.get("rejoins", []))
+    restarts, rejoin_times = [], []
+    for e in log:
+        if e["action"] != "restart":
+            continue
+        row: dict[str, Any] = {"process": e["process"], "t": e["t"],
+                               "incarnation": e.get("incarnation"), "rejoin_time_s": None}
+        if e["process"].startswith("agent-"):
+            vid = int(e["process"].split("-")[1])
+            hit = next((r for r in rejoins if r["id"] == vid and r["t_applied"] >= e["t"] - 1e-9),
+                       None)
+            if hit is not None:
+                rejoins.remove(hit)
+                row["rejoin_time_s"] = round(max(0.0, hit["t_applied"] - e["t"]), 3)
+                rejoin_times.append(row["rejoin_time_s"])
+        restarts.append(row)
+    injected = [e for e in log if e["action"] in ("kill", "stop", "cont")]
+    return {"faults": {"planned": data.get("planned", []), "injected": injected},
+            "restarts": restarts, "rejoin_time_s": rejoin_times}
