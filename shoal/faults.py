@@ -141,8 +141,8 @@ def parse_fault(table: Any, key: str, ids: list[int]) -> Fault:
         raise ScenarioError(f"{key}.links", "expected a list of link-name patterns")
     if "loss" not in table:
         raise ScenarioError(f"{key}.loss", "missing: the loss model during the fault")
-    return Fault(kind, at, duration=duration, links=tuple(links),
-                 loss=validate_loss(table["loss"], f"{key}.loss"))
+    validate_loss(table["loss"], f"{key}.loss")
+    return Fault(kind, at, duration=duration, links=tuple(links), loss=dict(table["loss"]))
 
 
 def faults_from_scenario(scenario: dict[str, Any]) -> list[Fault]:

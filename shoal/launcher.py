@@ -31,6 +31,7 @@ from shoal import scenario as scenario_mod
 from shoal import security
 from shoal.errors import ShoalError
 from shoal.faults import Action, Schedule, faults_from_scenario, link_overrides, parse_cli_fault
+from shoal.net import links_from_scenario
 from shoal.node import INCARNATION_ENV
 from shoal.summary import RunData, write_summary
 from shoal.transport import ZenohBus, ZenohOptions, free_port
@@ -165,6 +166,7 @@ class Launcher:
                                                 *link_overrides(self.faults)]
         run_scenario["faults"] = [t for t, f in zip(self.scenario["faults"], self.faults,
                                                     strict=True) if f.kind in ("kill", "freeze")]
+        links_from_scenario(run_scenario)  # what the agents will build must be valid
         scenario_mod.dump(run_scenario, self.scenario_file)
         self.schedule = Schedule(self.faults, self.scenario)
         self.fault_log: list[dict[str, Any]] = []
@@ -177,6 +179,7 @@ class Launcher:
         self.children: list[Child] = []
         self.progress_t = 0.0
         self.final = threading.Event()
+        self.lost_bridge: Child | None = None  # the bridge, once it died mid-run
 
     # --- topology ---
     def zenoh_args(self, port: int) -> tuple[list[str], list[str]]:
@@ -234,7 +237,9 @@ class Launcher:
             mode="client" if self.opts.router else "peer",
             connect=[f"tcp/127.0.0.1:{port}", *self.opts.connect],
             user="launcher" if self.creds else None,
-            password=self.creds.passwords["launcher"] if self.creds else None)
+            password=self.creds.passwords["launcher"] if self.creds else None,
+            # the router is a child that may take long to boot on a loaded machine
+            extra={"connect/timeout_ms": 60000} if self.opts.router else {})
 
     # --- running ---
     def by_role(self, role: str) -> list[Child]:
@@ -334,10 +339,21 @@ class Launcher:
             last[0] = self.progress_t
             print(line, flush=True)
 
+    def bridge_lost(self, c: Child) -> None:
+        """Warn once: telemetry to the ground station stopped, the run goes on without it."""
+        if self.lost_bridge is None:
+            self.lost_bridge = c
+            print(f"shoal run: warning: {c.name} (pid {c.proc.pid}) exited with code "
+                  f"{c.proc.returncode} at sim t = {self.progress_t:.1f} s; the fleet goes on "
+                  f"without ground-station telemetry (log: {c.log})", file=sys.stderr, flush=True)
+
     def failed_child(self, world_done: bool) -> Child | None:
         for c in self.children:
             code = c.proc.poll() if c.proc else None
             if code is None or c.stopped_by_us or c.injected:
+                continue
+            if c.role == "bridge" and self.progress_t > 0:
+                self.bridge_lost(c)  # a dead bridge never stalls the fleet (issue 5)
                 continue
             if code != 0:
                 return c
@@ -400,7 +416,8 @@ class Launcher:
             raise RunFailed(f"{failure.name} (pid {failure.proc.pid}) exited with code {code}: "
                             f"{failure.last_error() or 'no output'} (log: {failure.log}); "
                             f"results so far in {self.run_dir}")
-        bad = [c for c in self.children if c.proc.returncode not in (0,) and not c.injected]
+        bad = [c for c in self.children if c.proc.returncode not in (0,) and not c.injected
+               and c is not self.lost_bridge]
         if bad:
             c = bad[0]
             raise RunFailed(f"{c.name} (pid {c.proc.pid}) exited with code {c.proc.returncode}: "

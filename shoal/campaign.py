@@ -1,0 +1,74 @@
+"""Seeded fault campaigns (pure planning + result folding); `shoal faults` runs them.
+
+Each run i (seed S + i) injects: a kill of one random agent at U(0.2, 0.4) of the duration,
+restarted U(1, 3) s later; a kill of the supervisor at U(0.5, 0.7) of the duration (restarted
+after restart.delay_s); and bursty loss (Gilbert-Elliott, 30 % long-run, mean burst 5 messages)
+on all links for the whole run. Keys of campaign.json are documented in docs/faults.md.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+CAMPAIGN_KEYS = ("runs", "violations", "min_clearance_m", "crashes_unexpected", "restarts",
+                 "rejoin_time_s_max", "deadlocks", "malformed_dropped")
+
+
+def plan_run(seed: int, vehicle_ids: list[int], duration: float) -> list[str]:
+    """--fault tables of one campaign run."""
+    rng = np.random.default_rng(seed)
+    vid = int(rng.choice(vehicle_ids))
+    t_kill = round(float(rng.uniform(0.2, 0.4)) * duration, 1)
+    t_sup = round(float(rng.uniform(0.5, 0.7)) * duration, 1)
+    delay = round(float(rng.uniform(1.0, 3.0)), 1)
+    return [f'kind="kill", process="agent-{vid}", at={t_kill}, restart_after={delay}',
+            f'kind="kill", process="supervisor", at={t_sup}',
+            f'kind="loss", at=0, duration={duration}, links=["*"], '
+            f'loss={{model="gilbert_elliott", rate=0.3, burst=5}}']
+
+
+def run_result(run_dir: Path, exit_code: int | None, error: str = "") -> dict[str, Any]:
+    """One run's row from its RUN_DIR (summary.json, world stats)."""
+    row: dict[str, Any] = {"run_dir": str(run_dir), "exit_code": exit_code, "error": error}
+    try:
+        s = json.loads((run_dir / "summary.json").read_text())
+        world = json.loads((run_dir / "stats" / "world.json").read_text())
+    except (OSError, ValueError):
+        s, world = {}, {}
+    safety = world.get("safety") or {}
+    dur = s.get("sim_time_s", 0.0)
+    row.update(
+        seed=s.get("seed"), sim_time_s=dur,
+        violations=safety.get("violations"),
+        min_clearance_m=safety.get("min_clearance_m"),
+        min_separation_m=s.get("min_separation_m"),
+        crash_unexpected=exit_code not in (0,),
+        restarts=len(s.get("restarts", [])),
+        rejoin_time_s=s.get("rejoin_time_s", []),
+        deadlock=False,  # set by the caller, who knows the planned duration
+        malformed_dropped=s.get("messages", {}).get("malformed_dropped", 0),
+        faults=s.get("faults", {}).get("injected", []),
+    )
+    return row
+
+
+def fold(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    def values(key: str) -> list[float]:
+        return [r[key] for r in rows if r.get(key) is not None]
+
+    rejoins = [x for r in rows for x in r.get("rejoin_time_s", [])]
+    clear = values("min_clearance_m")
+    return {
+        "runs": len(rows),
+        "violations": int(sum(values("violations"))),
+        "min_clearance_m": min(clear) if clear else None,
+        "crashes_unexpected": sum(1 for r in rows if r["crash_unexpected"]),
+        "restarts": int(sum(values("restarts"))),
+        "rejoin_time_s_max": max(rejoins) if rejoins else None,
+        "deadlocks": sum(1 for r in rows if r.get("deadlock")),
+        "malformed_dropped": int(sum(values("malformed_dropped"))),
+    }
