@@ -8,6 +8,10 @@ physics rate, repeat. Realtime: step with the wall clock on the latest commands.
 Failsafe for a vehicle whose commands stop: hold its last command for world.failsafe_hold_s of
 sim time, then command zero (stop). Every failsafe start is reported as an Event.
 
+FleetControl "pause" holds the loop before the next tick: the Clock of the last tick is
+re-published with paused=True every PAUSED_CLOCK_S of wall time; "resume" continues (realtime
+mode shifts its wall schedule by the time held, so sim time does not jump).
+
 A vehicle that let one lockstep wait time out (frozen, hung) is not waited for again until it
 answers (any Command from it, even a late one), so one silent process costs the fleet one
 timeout, not one per tick. A vehicle whose agent's liveliness token comes back after vanishing
@@ -29,6 +33,7 @@ from simworld.perception import detect_from_scenario, obstacles_from_scenario
 from simworld.target import target_from_table
 
 STARTUP_TIMEOUT_S = 60.0
+PAUSED_CLOCK_S = 0.5  # wall period of the paused=True Clock while the fleet is paused
 
 
 class World:

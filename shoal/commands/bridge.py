@@ -53,7 +53,7 @@ def run_mavlink(args: argparse.Namespace) -> int:
     if not args.rate > 0:
         raise ShoalError(f"--rate {args.rate:g}: must be positive")
     origin = parse_origin(args.origin) if args.origin else DEFAULT_ORIGIN
-    systems = systems_from_scenario(scenario_mod.load(args.scenario))
+    systems = systems_from_scenario(scenario_mod.load(args.scenario, features=False))
     try:
         bridge_bus = ZenohBus(options_from_args(args), block=lambda key: key.endswith("/control"))
     except Exception as exc:  # zenoh raises its own ZError on bad endpoints
