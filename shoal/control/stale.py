@@ -1,0 +1,36 @@
+"""Safety with stale neighbour information (docs/faults.md, issue 6 item 3).
+
+A barrier that uses a neighbour's last reported position must hold for wherever the neighbour
+may be now. Since its message of age `age` s, a neighbour with speed at most `v_max` (m/s) can
+have moved at most v_max * age: avoiding the disc of that radius around its last known position
+is guaranteed safe. These pure functions give the inflated distance / ellipse axes; the
+controllers use them in place of the nominal ones.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def reach_radius(age: float, v_max: float, horizon: float = 0.0) -> float:
+    """Distance a vehicle of speed <= v_max can cover in `age` (+ `horizon`) seconds."""
+    if not (math.isfinite(age) and math.isfinite(v_max)) or v_max < 0:
+        raise ValueError(f"reach_radius: age {age!r} and v_max {v_max!r} must be finite, "
+                         "v_max >= 0")
+    return v_max * (max(0.0, age) + max(0.0, horizon))
+
+
+def inflated_distance(d_safe: float, age: float, v_max: float, horizon: float = 0.0) -> float:
+    """Safety distance to a neighbour last heard `age` s ago: d_safe + its reachable radius."""
+    return d_safe + reach_radius(age, v_max, horizon)
+
+
+def inflated_axes(axes: np.ndarray | tuple[float, float], age: float, v_max: float,
+                  horizon: float = 0.0) -> np.ndarray:
+    """Ellipse semi-axes scaled so the grown ellipse contains the ellipse E plus the reachable
+    disc of radius r: E contains the disc of radius b = min(axes), so with s = 1 + r / b,
+    sE = E + (s - 1)E contains E + disc(r) (a per-axis a + r does not, near the tips)."""
+    a = np.asarray(axes, float)
+    return a * (1.0 + reach_radius(age, v_max, horizon) / float(a.min()))
