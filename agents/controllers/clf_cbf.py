@@ -85,9 +85,10 @@ class ClfCbfPathFollowing:
         p_d, grad = self.path.point(self.gamma), self.path.tangent(self.gamma)
         e = offset_point(pose, self.eps) - p_d  # inertial PF error (sec. 4.2)
         gamma_dot = self.v_d - self.k_e * np.tanh(-float(e @ grad))  # gamma_d + g(e)
-        neighbours = {j: (dead_reckon(nb, obs.t), self.bodies.get(j, self.axes), nb.u)
+        neighbours = {j: (dead_reckon(nb, obs.t), self.bodies.get(j, self.axes))
                       for j, nb in obs.neighbours.items() if j != self.id}
-        vrows = vehicle_rows(pose, self.axes, neighbours, self.beta_vehicle)  # (4.17)-(4.18)
+        vrows = vehicle_rows(self.id, pose, self.axes, neighbours,
+                             self.beta_vehicle)  # (4.17)-(4.18), shared
         lrows = lane_rows(pose, self.axes, self.lanes, self.beta_lane)  # (4.21)-(4.22)
         out = clf_cbf_qp(clf_row(e, pose, self.eps, grad, gamma_dot, self.alpha),  # (4.23)
                          vrows + lrows, self.q, self.u_min, self.u_max)

@@ -2,8 +2,8 @@
 
 Every barrier becomes one row `a . u + b >= 0` (a `BarrierRow`), built once per family:
   obstacle (4.3)-(4.5):  a = (R(phi) Delta_eps)' grad h_i(p_eps),  b = beta h_i(p_eps)
-  vehicle  (4.17)-(4.18): a = [dh_ij/dp_i . t_i, dh_ij/dphi_i],
-                          b = beta h_ij + dh_ij/dp_j . t_j v_j + dh_ij/dphi_j omega_j
+  vehicle  (4.17)-(4.18): a = [dh/dp_i . t_i, dh/dphi_i],  b = beta h / 2, with h the pair's
+                          common barrier h_lo,hi (each vehicle takes half, `vehicle_rows`)
   lane     (4.21)-(4.22): a = [dhs_ik/dp_i . t_i, dhs_ik/dphi_i],  b = beta hs_ik
 (t = [cos phi, sin phi]).
 
@@ -67,18 +67,28 @@ def obstacle_rows(pose: np.ndarray, eps: np.ndarray, obstacles: dict[int, Ellips
     return rows
 
 
-def vehicle_rows(pose: np.ndarray, axes: np.ndarray,
-                 neighbours: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]],
+def vehicle_rows(own_id: int, pose: np.ndarray, axes: np.ndarray,
+                 neighbours: dict[int, tuple[np.ndarray, np.ndarray]],
                  beta: float) -> list[BarrierRow]:
-    """(4.17)-(4.18) for neighbours j -> (pose_j, axes_j, u_j estimate)."""
+    """(4.17)-(4.18) shared between the pair, for neighbours j -> (pose_j, axes_j).
+
+    Both vehicles of a pair use the same barrier, h = h_lo,hi (4.11) with lo < hi by id, and
+    each takes half of the decay budget: dh/dx_i . u_i + beta h / 2 >= 0. The two rows add up
+    to (4.18) whatever the other vehicle does now, so no vehicle relies on a stale neighbour
+    command (the decentralized split of Wang, Ames and Egerstedt 2017), and u_i = 0 satisfies
+    every row while h >= 0.
+    """
     t_i = np.array([np.cos(pose[2]), np.sin(pose[2])])
     rows = []
-    for jid, (pose_j, axes_j, u_j) in neighbours.items():
-        pb = pair_barrier(pose, axes, pose_j, axes_j)
-        t_j = np.array([np.cos(pose_j[2]), np.sin(pose_j[2])])
-        drift = float(pb.dh_dpj @ t_j * u_j[0] + pb.dh_dphij * u_j[1])
-        rows.append(BarrierRow(np.array([pb.dh_dpi @ t_i, pb.dh_dphii]), beta * pb.h + drift,
-                               pb.h, jid, "vehicle"))
+    for jid, (pose_j, axes_j) in neighbours.items():
+        if own_id < jid:
+            pb = pair_barrier(pose, axes, pose_j, axes_j)
+            dp, dphi = pb.dh_dpi, pb.dh_dphii
+        else:
+            pb = pair_barrier(pose_j, axes_j, pose, axes)
+            dp, dphi = pb.dh_dpj, pb.dh_dphij
+        rows.append(BarrierRow(np.array([dp @ t_i, dphi]), 0.5 * beta * pb.h, pb.h, jid,
+                               "vehicle"))
     return rows
 
 
