@@ -21,7 +21,6 @@ import subprocess
 import sys
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -170,7 +169,8 @@ class Launcher:
         scenario_mod.dump(run_scenario, self.scenario_file)
         self.schedule = Schedule(self.faults, self.scenario)
         self.fault_log: list[dict[str, Any]] = []
-        self.due: deque[Action] = deque()
+        self.fault_lock = threading.Lock()
+        self.watcher: ZenohBus | None = None
         self.waiting_up: dict[str, tuple[Child, float]] = {}  # alive key -> (child, deadline)
         self.alive: set[str] = set()
         self.paused_by_us = False
@@ -252,8 +252,12 @@ class Launcher:
             return
         self.progress_t = msg.t
         due = self.schedule.due(msg.t) if not msg.final else []
-        if due:
-            self.due.extend(due)
+        if due and self.watcher is not None:
+            # executed here, in the clock's callback, so a fault lands within about a tick of
+            # its time even when the main loop is slow to wake on a loaded machine
+            with self.fault_lock:
+                for action in due:
+                    self.execute(action, self.watcher)
             self.wake.set()
         if msg.final:
             self.final.set()
@@ -304,18 +308,20 @@ class Launcher:
     def service_faults(self, watcher: ZenohBus) -> Child | None:
         """Run due actions; resume the clock once every restarted process is alive again.
         Returns a restarted child that never came up."""
-        while self.due:
-            self.execute(self.due.popleft(), watcher)
         now = time.monotonic()
-        for key, (c, deadline) in list(self.waiting_up.items()):
+        with self.fault_lock:
+            waiting = list(self.waiting_up.items())
+        for key, (c, deadline) in waiting:
             if key in self.alive:
-                del self.waiting_up[key]
+                with self.fault_lock:
+                    del self.waiting_up[key]
                 self.fault_log.append({"t": round(self.progress_t, 3), "action": "up",
                                        "process": c.name, "incarnation": c.incarnation})
             elif now > deadline:
                 return c
-        if self.paused_by_us and not self.waiting_up:
-            self.control(watcher, "resume")
+        with self.fault_lock:
+            if self.paused_by_us and not self.waiting_up:
+                self.control(watcher, "resume")
         return None
 
     def write_processes(self) -> None:
@@ -376,6 +382,7 @@ class Launcher:
             self.write_processes()
             watcher = ZenohBus(self.watch_opts)
             watcher.watch_alive(Keys(self.run_id).alive_all, self.on_alive)
+            self.watcher = watcher
             watcher.subscribe(Keys(self.run_id).clock, self.on_clock)
             world = self.by_role("world")[0]
             last = [-1e9]
@@ -398,6 +405,8 @@ class Launcher:
                 print()
             self.stop_all(failure is not None or interrupted)
             if watcher is not None:
+                with self.fault_lock:
+                    self.watcher = None
                 watcher.close()
         wall = time.monotonic() - wall0
         self.write_fault_log()

@@ -33,10 +33,11 @@ def fault_run(tmp_path_factory):
 
 def test_faults_are_injected_at_their_sim_times(fault_run):
     injected = fault_run.summary["faults"]["injected"]
-    got = [(e["action"], e["process"], e["t"]) for e in injected]
-    assert got == [("kill", "agent-2", 8.0), ("kill", "supervisor", 10.0),
-                   ("stop", "agent-3", 14.0), ("cont", "agent-3", 17.0),
-                   ("kill", "recorder", 18.0)]
+    assert [(e["action"], e["process"], e["at"]) for e in injected] == [
+        ("kill", "agent-2", 8.0), ("kill", "supervisor", 10.0), ("stop", "agent-3", 14.0),
+        ("cont", "agent-3", 17.0), ("kill", "recorder", 18.0)]
+    # executed on the first clock tick at or after `at` (the actual sim time is logged)
+    assert all(0 <= e["t"] - e["at"] < 0.15 for e in injected), injected
     planned = fault_run.summary["faults"]["planned"]
     assert planned[4]["links"] == ["vehicle1->vehicle2", "vehicle1->vehicle3",
                                    "vehicle2->vehicle1", "vehicle3->vehicle1"]
@@ -46,7 +47,7 @@ def test_killed_processes_restart_and_the_agent_rejoins_within_2_s(fault_run):
     s = fault_run.summary
     restarts = {r["process"]: r for r in s["restarts"]}
     assert set(restarts) == {"agent-2", "supervisor", "recorder"}
-    assert restarts["agent-2"]["t"] == pytest.approx(10.0)
+    assert 10.0 <= restarts["agent-2"]["t"] < 10.15
     assert 0 < restarts["agent-2"]["rejoin_time_s"] <= 2.0
     agent2 = [p for p in s["processes"] if p["role"] == "agent" and p["id"] == 2]
     assert [p["exit_code"] for p in agent2] == [-9, 0]  # the killed one, then its successor
