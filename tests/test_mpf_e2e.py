@@ -16,6 +16,7 @@ COMPARE_S = 80.0  # steady window 40-80 s; error and DO (20 s rise time) settle 
 OUTAGE = (40.0, 70.0)
 TIMEOUT_S = 10.0  # controller.target_timeout of the scenarios
 RADIUS = 25.0  # the followers' circle in the target frame
+EPS_X = 1.0  # controller.eps[0], m: the offset point's distance ahead
 
 
 def _series(run_dir, name):
@@ -143,8 +144,8 @@ def test_outage_recovers_after_reports_return(outage):
     start, end = OUTAGE
     a = _series(outage.run_dir, "agent-1")
     t, e = a["t"], a["v_mpf_error"]
-    assert e[(t >= end) & (t < end + 5)].max() > 1  # the estimate jumps to the real target
-    before = e[(t >= 25) & (t < start)].max()
-    after = e[t >= end + 20].max()
-    assert after < before  # back to the error it had before the outage
+    assert e[(t >= end) & (t < end + 5)].max() > EPS_X  # the estimate jumps to the real target
+    after = e[t >= end + 20]
+    assert after.max() < EPS_X  # back on the circle ...
+    assert after.mean() < e[(t >= 25) & (t < start)].max()  # ... in the pre-outage error band
     assert a["v_target_fixed"][t >= end + 5].max() == 0
