@@ -126,10 +126,11 @@ def qp(d: RunData) -> dict[str, Any]:
 
 from shoal.summary_faults import fault_summary, merge_incarnations  # noqa: E402  (issue 6)
 from shoal.summary_mpf import coordination, links, mpf_vehicles  # noqa: E402  (issue 7)
+from shoal.summary_safety import goals, safety  # noqa: E402  (issue 3)
 
 SECTIONS: list[Callable[[RunData], dict[str, Any]]] = [basic, vehicles, messages, qp,
                                                        mpf_vehicles, coordination, links,
-                                                       fault_summary]
+                                                       fault_summary, safety, goals]
 
 
 def build_summary(d: RunData) -> dict[str, Any]:

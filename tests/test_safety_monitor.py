@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from fleet import SCENARIOS
 
 from shoal import scenario as sc
 from shoal.errors import ScenarioError
@@ -67,3 +68,23 @@ def test_bad_obstacle_table_names_the_key():
     with pytest.raises(ScenarioError, match=r"obstacles\[0\]\.colour"):
         obstacles_from_scenario({"obstacles": [{"center": [0, 0], "length": 1, "width": 1,
                                                 "colour": "red"}]})
+
+
+def test_broad_phase_skips_far_pairs_without_changing_any_result():
+    """Brute-force reference: the same random walk checked with every exact call made."""
+    scen = sc.load(SCENARIOS / "road_3way_6.toml")
+    fast, slow = SafetyMonitor(scen), SafetyMonitor(scen)
+    slow._far = lambda kind, h_bound, c_bound: False  # no broad phase
+    rng = np.random.default_rng(5)
+    poses = np.array([v["start"] for v in scen["vehicles"]], float)
+    for k in range(60):
+        poses[:, :2] += rng.normal(0.0, 0.8, (len(poses), 2))
+        poses[:, :2] += 0.15 * (np.array([0.0, 0.0]) - poses[:, :2])  # drift to the junction
+        poses[:, 2] += rng.normal(0.0, 0.3, len(poses))
+        fast.check(0.1 * k, poses)
+        slow.check(0.1 * k, poses)
+    a, b = fast.summary(), slow.summary()
+    assert a["broad_phase_skipped"] > 0
+    for key in ("violations", "violation_steps", "min_clearance_m", "min_clearance_by_class",
+                "barrier_min", "events"):
+        assert a[key] == b[key], key
