@@ -65,6 +65,9 @@ class Agent:
         self.qp_infeasible_reported = False
         self.last_u = np.zeros(2)
         self.world_seen = False
+        self.supervisor_seen = False
+        self.supervisor_lost_s: float | None = None  # sim time the supervisor went away
+        self.t = 0.0
         self.world_up = False
 
     def link(self, name: str) -> LinkModel:
@@ -123,6 +126,19 @@ class Agent:
         if msg.final:
             self.node.stop.set()  # the world ended the run: nothing left to answer
 
+    def on_supervisor_alive(self, key: str, up: bool) -> None:
+        """The supervisor went away: keep the last priority vector, report the time (issue 8)."""
+        with self.lock:
+            if up:
+                self.supervisor_seen = True
+                return
+            if not self.supervisor_seen or self.node.stop.is_set():
+                return
+            self.supervisor_lost_s = self.t
+        self.node.publish(self.node.keys.events, Event(
+            t=self.t, level="warning", source=f"agent-{self.vid}",
+            text=f"supervisor lost; keeping priorities {self.priorities}"))
+
     def _queue(self, t_rx: float, kind: str, msg: Any) -> None:
         self._pending_seq += 1
         heapq.heappush(self.pending, (t_rx, self._pending_seq, kind, msg))
@@ -149,6 +165,7 @@ class Agent:
             if self.node.stop.is_set():
                 return
             self.pose = np.asarray(msg.pose)
+            self.t = msg.t
             self._deliver_due(msg.t)
             obs = Observation(t=msg.t, dt=self.dt, tick=msg.tick, pose=self.pose,
                               vel=np.asarray(msg.vel), neighbours=dict(self.neighbours),
@@ -211,7 +228,7 @@ class Agent:
 
     def outputs(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         links = {name: m.counters() for name, m in sorted(self.links.items())}
-        return self.log.arrays(), {"links": links}
+        return self.log.arrays(), {"links": links, "supervisor_lost_s": self.supervisor_lost_s}
 
 
 def main(node: Node, vid: int) -> int:
@@ -224,6 +241,7 @@ def main(node: Node, vid: int) -> int:
     node.subscribe(keys.state(vid), VehicleState, agent.on_state)
     node.subscribe(keys.clock, Clock, agent.on_clock)
     node.bus.watch_alive(keys.alive("world", 0), agent.on_world_alive)
+    node.bus.watch_alive(keys.alive("supervisor", 0), agent.on_supervisor_alive)
     node.announce()
     node.stop.wait()
     with agent.lock:

@@ -124,11 +124,12 @@ def qp(d: RunData) -> dict[str, Any]:
                    "p99_us": _num(np.percentile(t, 99)) if t.size else 0.0}}
 
 
+from shoal.summary_cpf import cpf  # noqa: E402  (issue 8)
 from shoal.summary_faults import fault_summary, merge_incarnations  # noqa: E402  (issue 6)
 from shoal.summary_mpf import coordination, links, mpf_vehicles  # noqa: E402  (issue 7)
 from shoal.summary_safety import goals, safety  # noqa: E402  (issue 3)
 
-SECTIONS: list[Callable[[RunData], dict[str, Any]]] = [basic, vehicles, messages, qp,
+SECTIONS: list[Callable[[RunData], dict[str, Any]]] = [basic, vehicles, messages, qp, cpf,
                                                        mpf_vehicles, coordination, links,
                                                        fault_summary, safety, goals]
 

@@ -15,6 +15,8 @@ from proto import Diagnostics, Event, Priorities
 from shoal.node import Node
 from supervisor.priority import consistency_graph, consistent_priorities
 
+STALE_TICKS = 5  # a vehicle this many ticks behind no longer holds the computation back
+
 
 class Supervisor:
     def __init__(self, node: Node) -> None:
@@ -26,6 +28,8 @@ class Supervisor:
         self.period = 1.0 / sc["supervisor"]["rate"]
         self.next_t = 0.0
         self.reports: dict[int, set[int]] = {vid: set() for vid in self.ids}
+        self.ticks: dict[int, int] = {vid: -1 for vid in self.ids}  # latest report per vehicle
+        self.dirty = False  # a report changed since the last computation
         self.current = dict(self.desired)
         self.seq = 0
         self.changes: list[dict[str, Any]] = []
@@ -37,9 +41,18 @@ class Supervisor:
             return
         with self.lock:
             report = set(msg.active) | set(msg.active_gamma)
-            changed = report != self.reports[msg.id]
+            self.dirty |= report != self.reports[msg.id]
             self.reports[msg.id] = report
-        if changed or msg.t + 1e-9 >= self.next_t:
+            self.ticks[msg.id] = max(self.ticks[msg.id], msg.tick)
+            # compute on whole ticks only: a graph mixing tick k and k-1 reports flickers
+            # (measured: a swap and its undo at the same t); a silent vehicle stops blocking
+            # after STALE_TICKS
+            complete = min(self.ticks.values()) >= msg.tick \
+                or msg.tick - min(self.ticks.values()) > STALE_TICKS
+            run = complete and (self.dirty or msg.t + 1e-9 >= self.next_t)
+            if run:
+                self.dirty = False
+        if run:
             self.update(msg.t)
 
     def on_alive(self, key: str, up: bool) -> None:

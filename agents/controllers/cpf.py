@@ -26,6 +26,7 @@ from agents.controller import ControlOutput, Neighbour, Observation, QPReport, p
 from agents.controllers import controller_params
 from shoal.control.cpf import (
     CpfGains,
+    CpfSolution,
     NeighbourEstimate,
     cooperative_rate,
     higher_priority,
@@ -34,6 +35,7 @@ from shoal.control.cpf import (
 from shoal.errors import ScenarioError
 from shoal.geometry.paths import Path, path_from_table
 
+RELEASE_DISTANCE = 2.0  # x D_s: a trapped vehicle's swap ends this far from the other [ours]
 DEFAULT_SAFETY_DISTANCE = 1.0  # m, D_s when the scenario has no [cpf] table (thesis: unstated)
 
 
@@ -49,6 +51,21 @@ def desired_priorities(scenario: dict[str, Any]) -> dict[int, int]:
                                 f"priority {prio} is used twice (priorities must be distinct)")
         out[v["id"]] = prio
     return out
+
+
+def closing_in(x_d: np.ndarray, grad: np.ndarray, estimates: list[NeighbourEstimate],
+               near: float) -> tuple[list[int], bool]:
+    """Kept neighbours whose virtual points are within `near` of x_di and coming closer, and
+    whether they close in from both sides along the path (one pushes x_di forward, another
+    back): then no theta_i keeps both barriers (4.30) for long."""
+    ids, signs = [], set()
+    for n in estimates:
+        d = x_d - n.x_d
+        dist = float(np.hypot(*d))
+        if dist < near and float(d @ n.grad) * n.theta > 0:  # j's motion shrinks |x_di - x_dj|
+            ids.append(n.id)
+            signs.add(float(np.sign(d @ grad)))
+    return ids, {1.0, -1.0} <= signs
 
 
 class CooperativePathFollowing:
@@ -84,6 +101,7 @@ class CooperativePathFollowing:
         self.desired = desired_priorities(scenario)
         self.gated = bool(scenario.get("priorities", True))
         self.gamma = float(vehicle.get("gamma0", 0.0))
+        self.overtaken: int | None = None  # neighbour this vehicle overtakes while trapped
 
     @staticmethod
     def _positive(p: dict[str, Any], name: str, default: float, pk: str) -> float:
@@ -106,14 +124,46 @@ class CooperativePathFollowing:
             return None, gamma
         return NeighbourEstimate(n.id, x, u, gamma, float(n.gamma_dot), x_d, grad), gamma
 
+    def _update_overtake(self, outer: CpfSolution, priorities: dict[int, int],
+                         x_d: np.ndarray, obs: Observation,
+                         estimates: list[NeighbourEstimate]) -> None:
+        """Trapped (the gated outer QP has no solution, or active barrier rows push the
+        virtual point both ways, the step before it has none): overtake the lowest-priority of the
+        active higher-priority neighbours; release once its virtual point is RELEASE_DISTANCE
+        D_s away."""
+        if not self.gated:
+            return
+        if self.overtaken is not None:
+            n = obs.neighbours[self.overtaken]
+            if n.id in self.paths:
+                far = np.hypot(*(x_d - self.paths[n.id].point(n.gamma)))
+                if far > RELEASE_DISTANCE * self.gains.safety_distance:
+                    self.overtaken = None
+            return
+        near = RELEASE_DISTANCE * self.gains.safety_distance
+        closing, squeezed = closing_in(x_d, self.path.tangent(self.gamma), estimates, near)
+        cands = closing if squeezed else list(outer.active) if outer.fallback else []
+        if cands:
+            self.overtaken = min(cands, key=lambda j: priorities.get(j, -(10 ** 9)))
+
     def step(self, obs: Observation) -> ControlOutput:
         x = np.asarray(obs.pose, float)[:2]
         x_d, grad = self.path.point(self.gamma), self.path.tangent(self.gamma)
         priorities = obs.priorities or self.desired
-        if self.gated:
-            kept = set(higher_priority(self.id, priorities, obs.neighbours))
-        else:
-            kept = set(obs.neighbours)
+        # trapped-vehicle swap [ours] (docs/cpf.md): a neighbour that overtakes me counts as
+        # higher, the one I overtake as lower
+        over_me = {j for j, n in obs.neighbours.items()
+                   if n.extra.get("overtake", -1.0) == float(self.id)}
+        if self.overtaken is not None and (self.overtaken not in obs.neighbours
+                                           or self.overtaken in over_me):
+            self.overtaken = None
+        # the overtaken neighbour is dropped only once it acknowledges (extra yield_<my id>)
+        acked = self.overtaken is not None and \
+            obs.neighbours[self.overtaken].extra.get(f"yield_{self.id}", 0.0) > 0.5
+        higher = set(higher_priority(self.id, priorities, obs.neighbours)) | over_me
+        if acked:
+            higher.discard(self.overtaken)
+        kept = higher if self.gated else set(obs.neighbours)
         outer_nb, inner_nb, gammas, dists = [], [], [], []
         for j in sorted(obs.neighbours):
             est, gamma_j = self._estimate(obs.neighbours[j], obs.t)
@@ -129,6 +179,7 @@ class CooperativePathFollowing:
         outer = cooperative_rate(self.gamma, x_d, grad, outer_nb, self.gains)
         theta = float(outer.value)
         inner = safe_pf_command(x, x_d, grad, theta, inner_nb, self.gains)
+        self._update_overtake(outer, priorities, x_d, obs, outer_nb)
         failed = [r.status for r in (outer, inner) if r.status != "solved"]
         report = QPReport(status=failed[0] if failed else "solved",
                           solve_us=outer.solve_us + inner.solve_us,
@@ -141,12 +192,16 @@ class CooperativePathFollowing:
             "mu": outer.slack, "delta": inner.slack,
             "priority": float(priorities.get(self.id, self.desired[self.id])),
             "n_active": float(len(inner.active)), "n_active_gamma": float(len(outer.active)),
+            "overtake": float(-1 if self.overtaken is None else self.overtaken),
         }
         if dists:
             values["min_distance"] = min(dists)
         out = ControlOutput(u=np.asarray(inner.value, float).copy(), gamma=self.gamma,
                             gamma_dot=theta, values=values, qp=report,
                             path_extra={"xd": float(x_d[0]), "yd": float(x_d[1]),
-                                        "tx": float(grad[0]), "ty": float(grad[1])})
+                                        "tx": float(grad[0]), "ty": float(grad[1]),
+                                        "overtake": float(-1 if self.overtaken is None
+                                                          else self.overtaken),
+                                        **{f"yield_{j}": 1.0 for j in over_me}})
         self.gamma += theta * obs.dt
         return out

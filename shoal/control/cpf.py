@@ -90,6 +90,7 @@ class NeighbourEstimate:
     x_d: np.ndarray  # x_dj(gamma_hat_j), its virtual point
     grad: np.ndarray  # grad x_dj(gamma_hat_j), its path tangent
     mutual: bool = False  # j also implements the barrier toward i (ungated pair)
+    consensus: bool = True  # j is in the consensus sum (4.28) (False: barrier only)
 
 
 @dataclass
@@ -126,8 +127,14 @@ def _unit(v: np.ndarray, fallback: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def consensus_clf(gamma: float, neighbours: Sequence[NeighbourEstimate]) -> float:
-    """V_ci = sum_j (gamma_i - gamma_hat_j)^2 over the kept neighbours (4.28)/(4.32)."""
-    return float(sum((gamma - n.gamma) ** 2 for n in neighbours))
+    """V_ci = n (gamma_i - mean_j gamma_hat_j)^2 over the n kept neighbours: (4.28)/(4.32)
+    less sum_j (gamma_hat_j - mean)^2, the part vehicle i cannot change [ours]. Same gradient in
+    gamma_i; without that part the CLF row stays satisfiable at gamma_i = mean (with it, the
+    row demands a rate ~ p2 V / dV/dgamma_i there, and the rate chatters between +-theta_max)."""
+    if not neighbours:
+        return 0.0
+    mean = float(np.mean([n.gamma for n in neighbours]))
+    return len(neighbours) * (gamma - mean) ** 2
 
 
 def cooperative_rate(gamma: float, x_d: np.ndarray, grad: np.ndarray,
@@ -137,11 +144,13 @@ def cooperative_rate(gamma: float, x_d: np.ndarray, grad: np.ndarray,
     rows, lo, hi, ids, offsets = [], [], [], [], []
     if neighbours:
         # (4.28) Vc_dot + alpha2 Vc <= mu  ->  a theta - mu <= b - alpha2 Vc
-        a = 2.0 * sum(gamma - n.gamma for n in neighbours)
-        b = 2.0 * sum((gamma - n.gamma) * n.theta for n in neighbours)
+        peers = [n for n in neighbours if n.consensus]
+        # V_ci = n (gamma_i - gamma_bar)^2; Vc_dot = 2 n (gamma_i - gamma_bar)(theta_i - theta_bar)
+        a = 2.0 * sum(gamma - n.gamma for n in peers)
+        b = a * float(np.mean([n.theta for n in peers])) if peers else 0.0
         rows.append([a, -1.0])
         lo.append(-np.inf)
-        hi.append(b - gains.alpha2 * consensus_clf(gamma, neighbours))
+        hi.append(b - gains.alpha2 * consensus_clf(gamma, peers))
     for n in neighbours:
         # (4.30) n^T grad_i theta >= n^T grad_j theta_hat_j - beta2 (|x_di - x_dj| - D_s)
         nrm, d = _unit(x_d - n.x_d, grad - n.grad)
@@ -158,6 +167,11 @@ def cooperative_rate(gamma: float, x_d: np.ndarray, grad: np.ndarray,
     c = np.array([-2.0 * gains.v_d, 0.0])
     bound = np.array([gains.theta_max, np.inf])
     res = _solve(P, c, rows, lo, hi, -bound, bound)
+    if res.x is None and np.isfinite(gains.theta_max):
+        # theta_max yields to the barriers: a row needing |theta| > theta_max to stay safe wins
+        us = res.solve_us
+        res = _solve(P, c, rows, lo, hi)
+        res.solve_us += us
     fallback = res.x is None
     if fallback:
         status, us = res.status, res.solve_us
