@@ -1,0 +1,28 @@
+"""The fuzzer's payload families (shoal/fuzz.py): every one is a message decode rejects."""
+
+import numpy as np
+import pytest
+
+from proto import DecodeError, Keys, decode
+from shoal.fuzz import FAMILIES, bad_payloads, fleet_targets
+
+
+@pytest.mark.parametrize("target", fleet_targets(Keys("r"), [1, 2], [7]), ids=lambda t: t.key)
+def test_every_fuzzed_payload_is_rejected_by_decode(target):
+    gen = bad_payloads(target.kind, np.random.default_rng(3), target.ident)
+    seen = set()
+    for _ in range(5 * len(FAMILIES)):
+        family, payload = next(gen)
+        seen.add(family)
+        with pytest.raises(DecodeError):
+            decode(payload, target.kind)
+    assert seen == set(FAMILIES)
+
+
+def test_fleet_targets_cover_every_subscribed_key():
+    keys = {t.key: t.receivers for t in fleet_targets(Keys("r"), [1, 2, 3], [9])}
+    assert keys["shoal/r/vehicle/2/cmd"] == 1  # the world
+    assert keys["shoal/r/vehicle/2/path"] == 3  # every agent
+    assert keys["shoal/r/target/9/state"] == 3
+    assert keys["shoal/r/vehicle/3/diag"] == 1  # the supervisor
+    assert len(keys) == 4 + 4 * 3 + 1

@@ -1,0 +1,44 @@
+"""The live fuzzer against a running fleet: nothing crashes, every bad message is counted."""
+
+import json
+
+import pytest
+from fleet import SCENARIOS, run_info, start_fleet, wait_for
+
+from proto import Clock, FleetControl, Keys, decode, encode
+from shoal.fuzz import fleet_targets, fuzz
+from shoal.scenario import load
+from shoal.transport import ZenohBus, ZenohOptions
+
+pytestmark = pytest.mark.e2e
+
+PER_KEY = 200
+
+
+def test_live_fuzzing_of_every_key_is_counted_and_harmless(tmp_path):
+    out = tmp_path / "run"
+    proc = start_fleet(out, "--duration", "100000", "--seed", "2")
+    try:
+        info = run_info(out)
+        sc = load(SCENARIOS / "default.toml")
+        keys = Keys(info["run_id"])
+        targets = fleet_targets(keys, [v["id"] for v in sc["vehicles"]],
+                                [int(t.get("id", i + 1)) for i, t in enumerate(sc["targets"])])
+        bus = ZenohBus(ZenohOptions(connect=[info["endpoint"]]))
+        ticks: list[int] = []
+        bus.subscribe(keys.clock, lambda k, p: ticks.append(decode(p, Clock).tick))
+        wait_for(lambda: len(ticks) > 20, "the fleet to be under way")
+        result = fuzz(bus.publish, targets, PER_KEY, seed=5)
+        after = ticks[-1]
+        wait_for(lambda: ticks[-1] > after + 50, "the fleet to keep ticking after the fuzz")
+        bus.publish(keys.control, encode(FleetControl(action="stop", source="test")))
+        bus.close()
+        _, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert all(p["exit_code"] == 0 for p in s["processes"])
+    assert s["messages"]["malformed_dropped"] == result["expected_drops"]
+    assert all(v["path_error_final"] < 0.2 for v in s["vehicles"])  # valid traffic unaffected
