@@ -168,10 +168,8 @@ class World:
 
     def publish_tick(self, k: int, t: float) -> None:
         keys = self.node.keys
-        for i, vid in enumerate(self.ids):
-            pose, vel = self.measured(i)
-            self.node.publish(keys.state(vid), VehicleState(id=vid, tick=k, t=t, pose=pose,
-                                                            vel=vel))
+        # targets and detections first: on the same session they reach an agent before its
+        # state for tick k, so what it sees at tick k does not depend on thread timing
         for j, (tid, period) in enumerate(zip(self.target_ids, self.report_period, strict=True)):
             if k % max(1, int(round(period / self.dt))) == 0:
                 self.node.publish(keys.target(tid), TargetState(
@@ -183,6 +181,10 @@ class World:
                     corners = [c.tolist() for oid in sorted(det) for c in det[oid]]
                     self.node.publish(keys.obstacles, Obstacles(t=t, ids=sorted(det),
                                                                 corners=corners, observer=vid))
+        for i, vid in enumerate(self.ids):
+            pose, vel = self.measured(i)
+            self.node.publish(keys.state(vid), VehicleState(id=vid, tick=k, t=t, pose=pose,
+                                                            vel=vel))
         self.node.publish(keys.clock, Clock(tick=k, t=t, dt=self.dt, paused=self.paused))
 
     def apply_commands(self, t: float) -> None:
