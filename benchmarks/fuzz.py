@@ -21,14 +21,17 @@ def main() -> int:
     sys.path.insert(0, str(ROOT / "tests"))
     from fleet import run_info, start_fleet, wait_for
 
-    from proto import Clock, FleetControl, Keys, decode, encode
-    from shoal.fuzz import fleet_targets, fuzz
+    from proto import FleetControl, Keys, encode
+    from shoal.fuzz import clock_ticks, fleet_targets, fuzz
     from shoal.scenario import load
     from shoal.transport import ZenohBus, ZenohOptions
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--per-key", type=int, default=10_000)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "fuzz.json")
+    ap.add_argument("--pace-every", type=int, default=50,
+                    help="rounds (one message per key) between waits for the fleet's next tick")
+    ap.add_argument("--flood", action="store_true", help="no pacing: as fast as possible")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
@@ -42,10 +45,15 @@ def main() -> int:
                                      enumerate(sc["targets"])])
             bus = ZenohBus(ZenohOptions(connect=[info["endpoint"]]))
             ticks: list[int] = []
-            bus.subscribe(keys.clock, lambda k, p: ticks.append(decode(p, Clock).tick))
+            bus.subscribe(keys.clock, clock_ticks(ticks))
             wait_for(lambda: len(ticks) > 20, "the fleet to be under way")
             t0 = time.perf_counter()
-            result = fuzz(bus.publish, targets, args.per_key, seed=1)
+            def next_tick() -> None:
+                n = ticks[-1]
+                wait_for(lambda: ticks[-1] > n, "the fleet's next tick", timeout=120)
+
+            result = fuzz(bus.publish, targets, args.per_key, seed=1,
+                          pace=None if args.flood else next_tick, pace_every=args.pace_every)
             after = ticks[-1]
             wait_for(lambda: ticks[-1] > after + 50, "the fleet to keep ticking", timeout=600)
             drain_s = time.perf_counter() - t0
@@ -61,7 +69,7 @@ def main() -> int:
     for t in targets:
         print(f"{t.key.split('/', 2)[2]:<40} {result['sent'][t.key]:>7} {t.receivers:>9}")
     report = {
-        "per_key": args.per_key, "keys": len(targets),
+        "per_key": args.per_key, "keys": len(targets), "flood": args.flood,
         "sent": sum(result["sent"].values()),
         "expected_drops": result["expected_drops"],
         "malformed_dropped": s["messages"]["malformed_dropped"],

@@ -139,15 +139,33 @@ def fleet_targets(keys: Keys, vehicle_ids: list[int], target_ids: list[int]) -> 
 
 
 def fuzz(publish: Callable[[str, bytes], None], targets: list[Target], per_key: int,
-         seed: int = 0) -> dict[str, Any]:
-    """Publish `per_key` bad payloads on every target; returns counts and the time taken."""
+         seed: int = 0, pace: Callable[[], None] | None = None,
+         pace_every: int = 100) -> dict[str, Any]:
+    """Publish `per_key` bad payloads on every target; returns counts and the time taken.
+    `pace()` is called every `pace_every` rounds (e.g. wait for the fleet's next tick, so a
+    flood does not outrun the receivers' queues)."""
     rng = np.random.default_rng(seed)
     gens = {t.key: bad_payloads(t.kind, rng, t.ident) for t in targets}
     sent: dict[str, int] = dict.fromkeys(gens, 0)
     t0 = time.perf_counter()
-    for _ in range(per_key):
+    for i in range(per_key):
+        if pace is not None and i and i % pace_every == 0:
+            pace()
         for t in targets:
             publish(t.key, next(gens[t.key])[1])
             sent[t.key] += 1
     return {"sent": sent, "expected_drops": sum(per_key * t.receivers for t in targets),
             "seconds": time.perf_counter() - t0}
+
+
+def clock_ticks(ticks: list[int]) -> Callable[[str, bytes], None]:
+    """A clock subscriber that appends valid ticks (the fuzzer's own garbage is ignored)."""
+    from proto import DecodeError, decode
+
+    def _cb(key: str, payload: bytes) -> None:
+        try:
+            ticks.append(decode(payload, Clock).tick)
+        except DecodeError:
+            pass
+
+    return _cb

@@ -5,8 +5,8 @@ import json
 import pytest
 from fleet import SCENARIOS, run_info, start_fleet, wait_for
 
-from proto import Clock, FleetControl, Keys, decode, encode
-from shoal.fuzz import fleet_targets, fuzz
+from proto import FleetControl, Keys, encode
+from shoal.fuzz import clock_ticks, fleet_targets, fuzz
 from shoal.scenario import load
 from shoal.transport import ZenohBus, ZenohOptions
 
@@ -26,7 +26,7 @@ def test_live_fuzzing_of_every_key_is_counted_and_harmless(tmp_path):
                                 [int(t.get("id", i + 1)) for i, t in enumerate(sc["targets"])])
         bus = ZenohBus(ZenohOptions(connect=[info["endpoint"]]))
         ticks: list[int] = []
-        bus.subscribe(keys.clock, lambda k, p: ticks.append(decode(p, Clock).tick))
+        bus.subscribe(keys.clock, clock_ticks(ticks))
         wait_for(lambda: len(ticks) > 20, "the fleet to be under way")
         result = fuzz(bus.publish, targets, PER_KEY, seed=5)
         after = ticks[-1]
