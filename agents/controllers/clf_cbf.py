@@ -51,6 +51,7 @@ class ClfCbfPathFollowing:
         self.beta_lane = param(p, "beta_lane", 5.0, pk)  # (4.22), [ref] 5
         self.q = param(p, "q", 1.0, pk)  # CLF relaxation weight (4.23)
         self.margin = param(p, "margin", 0.1, pk)
+        self.h_margin = param(p, "h_margin", 0.01, pk)  # sampled-data offset (cbf.py)
         v_max = param(p, "v_max", float(world["v_max"]), pk)
         v_min = param(p, "v_min", float(world["v_min"]), pk)
         w_max = param(p, "omega_max", float(world["omega_max"]), pk)
@@ -60,8 +61,9 @@ class ClfCbfPathFollowing:
         for name in ("alpha", "beta_vehicle", "beta_lane", "q"):
             if not getattr(self, name) > 0:
                 raise ScenarioError(f"{pk}.{name}", "must be positive")
-        if self.margin < 0:
-            raise ScenarioError(f"{pk}.margin", "must be >= 0")
+        for name in ("margin", "h_margin"):
+            if getattr(self, name) < 0:
+                raise ScenarioError(f"{pk}.{name}", "must be >= 0")
         if not v_min <= 0 <= v_max:
             raise ScenarioError(f"{pk}.v_min", "the input box must contain v_f = 0")
         self.bodies = {}
@@ -87,9 +89,10 @@ class ClfCbfPathFollowing:
         gamma_dot = self.v_d - self.k_e * np.tanh(-float(e @ grad))  # gamma_d + g(e)
         neighbours = {j: (dead_reckon(nb, obs.t), self.bodies.get(j, self.axes))
                       for j, nb in obs.neighbours.items() if j != self.id}
-        vrows = vehicle_rows(self.id, pose, self.axes, neighbours,
-                             self.beta_vehicle)  # (4.17)-(4.18), shared
-        lrows = lane_rows(pose, self.axes, self.lanes, self.beta_lane)  # (4.21)-(4.22)
+        vrows = vehicle_rows(self.id, pose, self.axes, neighbours, self.beta_vehicle,
+                             self.h_margin)  # (4.17)-(4.18), shared
+        lrows = lane_rows(pose, self.axes, self.lanes, self.beta_lane,
+                          self.h_margin)  # (4.21)-(4.22)
         out = clf_cbf_qp(clf_row(e, pose, self.eps, grad, gamma_dot, self.alpha),  # (4.23)
                          vrows + lrows, self.q, self.u_min, self.u_max)
         values = {"path_error": float(np.hypot(*e)),

@@ -49,6 +49,7 @@ class SafetyFilter:
         self.v_d = param(p, "v_d", 1.0, pk)
         self.k_e = param(p, "k_e", 0.5, pk)
         self.beta = param(p, "beta", 1.0, pk)
+        self.h_margin = param(p, "h_margin", 0.01, pk)  # sampled-data offset (cbf.py)
         self.margin = param(p, "margin", 2.0, pk)
         self.goal_radius = param(p, "goal_radius", 2.0, pk)
         self.use_planner = param(p, "planner", True, pk)
@@ -63,6 +64,8 @@ class SafetyFilter:
             raise ScenarioError(f"{pk}.eps", "sec. 4.1 uses eps_y = 0")
         if not 0 < self.ratio <= 1:
             raise ScenarioError(f"{pk}.axis_ratio", "must be in (0, 1]")
+        if self.h_margin < 0:
+            raise ScenarioError(f"{pk}.h_margin", "must be >= 0")
         for name in ("beta", "goal_radius"):
             if not getattr(self, name) > 0:
                 raise ScenarioError(f"{pk}.{name}", "must be positive")
@@ -109,7 +112,8 @@ class SafetyFilter:
         else:
             gamma_dot = path_variable_rate(e, pose[2], grad, self.v_d, self.k_e)  # (4.1)
             u_nom = pf_law(e, pose[2], grad, gamma_dot, self.kp, self.eps)  # (2.28)
-        rows = obstacle_rows(pose, self.eps, self.obstacles, self.beta)  # (4.3)-(4.5)
+        rows = obstacle_rows(pose, self.eps, self.obstacles, self.beta,
+                             self.h_margin)  # (4.3)-(4.5)
         out = safety_filter(u_nom, rows, self.u_min, self.u_max)
         values = {"path_error": float(np.hypot(*e)), "goals_reached": float(self.goal_index),
                   "replans": float(self.replans)}

@@ -6,6 +6,9 @@ Every barrier becomes one row `a . u + b >= 0` (a `BarrierRow`), built once per 
                           common barrier h_lo,hi (each vehicle takes half, `vehicle_rows`)
   lane     (4.21)-(4.22): a = [dhs_ik/dp_i . t_i, dhs_ik/dphi_i],  b = beta hs_ik
 (t = [cos phi, sin phi]).
+Sampled data: the rows hold in continuous time, but the command is held for a control period,
+so h can dip a little below the level the row protects. Every b above uses h - h_margin
+instead of h (the set {h >= h_margin}), so the held command keeps the barrier itself >= 0.
 
 Safety-filter QP (4.5), x = u:
   min ||u - u_pf||^2   s.t.  -a_i . u <= b_i  (rows in the given order),  u_min <= u <= u_max
@@ -56,27 +59,28 @@ class QPOutcome:
 
 
 def obstacle_rows(pose: np.ndarray, eps: np.ndarray, obstacles: dict[int, Ellipse],
-                  beta: float) -> list[BarrierRow]:
-    """(4.3)-(4.5): grad h_i(p_eps)' R(phi) Delta_eps u + beta h_i(p_eps) >= 0."""
+                  beta: float, h_margin: float = 0.0) -> list[BarrierRow]:
+    """(4.3)-(4.5): grad h_i(p_eps)' R(phi) Delta_eps u + beta (h_i(p_eps) - h_margin) >= 0."""
     p_eps = offset_point(pose, eps)
     m = rot(pose[2]) @ delta_eps(eps)
     rows = []
     for oid, e in obstacles.items():
         h = e.barrier(p_eps)
-        rows.append(BarrierRow(m.T @ e.gradient(p_eps), beta * h, h, oid, "obstacle"))
+        rows.append(BarrierRow(m.T @ e.gradient(p_eps), beta * (h - h_margin), h, oid,
+                               "obstacle"))
     return rows
 
 
 def vehicle_rows(own_id: int, pose: np.ndarray, axes: np.ndarray,
                  neighbours: dict[int, tuple[np.ndarray, np.ndarray]],
-                 beta: float) -> list[BarrierRow]:
+                 beta: float, h_margin: float = 0.0) -> list[BarrierRow]:
     """(4.17)-(4.18) shared between the pair, for neighbours j -> (pose_j, axes_j).
 
     Both vehicles of a pair use the same barrier, h = h_lo,hi (4.11) with lo < hi by id, and
-    each takes half of the decay budget: dh/dx_i . u_i + beta h / 2 >= 0. The two rows add up
-    to (4.18) whatever the other vehicle does now, so no vehicle relies on a stale neighbour
-    command (the decentralized split of Wang, Ames and Egerstedt 2017), and u_i = 0 satisfies
-    every row while h >= 0.
+    each takes half of the decay budget: dh/dx_i . u_i + beta (h - h_margin) / 2 >= 0. The two
+    rows add up to (4.18) whatever the other vehicle does now, so no vehicle relies on a stale
+    neighbour command (the decentralized split of Wang, Ames and Egerstedt 2017), and u_i = 0
+    satisfies every row while h >= h_margin.
     """
     t_i = np.array([np.cos(pose[2]), np.sin(pose[2])])
     rows = []
@@ -87,18 +91,19 @@ def vehicle_rows(own_id: int, pose: np.ndarray, axes: np.ndarray,
         else:
             pb = pair_barrier(pose_j, axes_j, pose, axes)
             dp, dphi = pb.dh_dpj, pb.dh_dphij
-        rows.append(BarrierRow(np.array([dp @ t_i, dphi]), 0.5 * beta * pb.h, pb.h, jid,
+        rows.append(BarrierRow(np.array([dp @ t_i, dphi]), 0.5 * beta * (pb.h - h_margin), pb.h,
+                               jid,
                                "vehicle"))
     return rows
 
 
 def lane_rows(pose: np.ndarray, axes: np.ndarray, lanes: dict[int, SplineCurve],
-              beta: float) -> list[BarrierRow]:
-    """(4.21)-(4.22): hs_ik dot + beta hs_ik >= 0."""
+              beta: float, h_margin: float = 0.0) -> list[BarrierRow]:
+    """(4.21)-(4.22): hs_ik dot + beta (hs_ik - h_margin) >= 0."""
     rows = []
     for lid, curve in lanes.items():
         lb = lane_barrier(curve, pose, axes)
-        rows.append(BarrierRow(lb.row(pose[2]), beta * lb.h, lb.h, lid, "lane"))
+        rows.append(BarrierRow(lb.row(pose[2]), beta * (lb.h - h_margin), lb.h, lid, "lane"))
     return rows
 
 
