@@ -118,6 +118,21 @@ def higher_priority(own_id: int, priorities: Mapping[int, int],
     return [j for j in ids if j not in priorities or priorities[j] > mine]
 
 
+def closing_in(x_d: np.ndarray, grad: np.ndarray, estimates: list[NeighbourEstimate],
+               near: float) -> tuple[list[int], bool]:
+    """Kept neighbours whose virtual points are within `near` of x_di and coming closer, and
+    whether they close in from both sides along the path (one pushes x_di forward, another
+    back): then no theta_i keeps both barriers (4.30) for long."""
+    ids, signs = [], set()
+    for n in estimates:
+        d = x_d - n.x_d
+        dist = float(np.hypot(*d))
+        if dist < near and float(d @ n.grad) * n.theta > 0:  # j's motion shrinks |x_di - x_dj|
+            ids.append(n.id)
+            signs.add(float(np.sign(d @ grad)))
+    return ids, {1.0, -1.0} <= signs
+
+
 def _unit(v: np.ndarray, fallback: np.ndarray) -> tuple[np.ndarray, float]:
     d = float(np.hypot(*v))
     if d > 1e-12:
