@@ -1,6 +1,7 @@
 """A recording with the Foxglove channels, read by an independent MCAP implementation
 (npm @mcap/core in Node.js, which also checks the CRCs): channels, schemas and counts must be
-what Shoal wrote."""
+what Shoal wrote. First a synthetic recording with every channel kind, then the real recording
+of a short run of every scenario in scenarios/ (e2e)."""
 
 from __future__ import annotations
 
@@ -10,11 +11,15 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from fleet import SCENARIOS, run_fleet
+from mcap.reader import make_reader
 from synthetic_run import RUN, write_run
 
 from shoal.foxglove import SCHEMAS
+from shoal.scenario import load
 
 NODE_DIR = Path(__file__).parent / "node"
+SCENARIO_SECONDS = 3.0  # sim seconds per scenario: enough for every channel to appear
 
 
 @pytest.fixture(scope="module")
@@ -66,3 +71,42 @@ def test_node_reader_sees_the_channels_schemas_and_counts_python_wrote(tmp_path,
     vehicle = channels["/scene/vehicle/1"]["first"]["entities"][0]
     assert len(vehicle["arrows"]) == 1 and vehicle["lines"][0]["type"] == 1  # barrier loop
     assert channels["/events"]["first"]["message"] == "run started"
+
+
+def python_counts(mcap: Path) -> dict[str, int]:
+    """topic -> messages, by reading every message with Python's mcap reader."""
+    counts: dict[str, int] = {}
+    with open(mcap, "rb") as fh:
+        reader = make_reader(fh)
+        topics = {c.topic for c in reader.get_summary().channels.values()}
+        counts = dict.fromkeys(topics, 0)
+        for _schema, channel, _message in reader.iter_messages():
+            counts[channel.topic] += 1
+    return counts
+
+
+@pytest.mark.e2e
+@pytest.mark.parametrize("scenario", sorted(p.stem for p in SCENARIOS.glob("*.toml")))
+def test_real_recording_of_every_scenario_opens_in_the_node_reader(tmp_path, node_reader,
+                                                                   scenario):
+    run = run_fleet(tmp_path / "run", str(SCENARIOS / f"{scenario}.toml"), "--duration",
+                    str(SCENARIO_SECONDS), timeout=300)
+    assert run.proc.returncode == 0, run.proc.stderr
+    seen = read_with_node(node_reader, run.run_dir / "run.mcap")
+    channels = {c["topic"]: c for c in seen["channels"]}
+    assert {t: c["count"] for t, c in channels.items()} == python_counts(run.run_dir / "run.mcap")
+    schema_of = {t: c["schema_name"] for t, c in channels.items()}
+    sc = load(SCENARIOS / f"{scenario}.toml", features=False)
+    for v in sc["vehicles"]:
+        vid = v["id"]
+        assert schema_of[f"/scene/vehicle/{vid}"] == "foxglove.SceneUpdate"
+        assert schema_of[f"/vehicle/{vid}/fix"] == "foxglove.LocationFix"
+        assert schema_of[f"/vehicle/{vid}/pose"] == "foxglove.PoseInFrame"
+        assert channels[f"/vehicle/{vid}/pose"]["count"] > 0
+    for t in sc["targets"]:
+        assert schema_of[f"/scene/target/{t.get('id', 1)}"] == "foxglove.SceneUpdate"
+    run_id = json.loads((run.run_dir / "run.json").read_text())["run_id"]
+    if f"shoal/{run_id}/obstacles" in channels:  # obstacles detected: drawn in the scene
+        assert schema_of["/scene/obstacles"] == "foxglove.SceneUpdate"
+    if f"shoal/{run_id}/events" in channels:  # events exist: they are Foxglove logs too
+        assert schema_of["/events"] == "foxglove.Log"
