@@ -20,7 +20,7 @@ SUPERVISOR_KILL_S = 6.0  # after the last crossing (about 5 s)
 @pytest.fixture(scope="module")
 def deadlocked(tmp_path_factory: pytest.TempPathFactory) -> FleetRun:
     run = run_fleet(tmp_path_factory.mktemp("cpf_off"), str(SCENARIOS / "cpf_crossing.toml"),
-                    "--set", "priorities=false", "--duration", "8", timeout=240)
+                    "--set", "priorities=false", "--duration", "7", timeout=240)
     assert run.proc.returncode == 0, run.proc.stderr
     return run
 
@@ -37,7 +37,7 @@ def crossing(tmp_path_factory: pytest.TempPathFactory) -> FleetRun:
 @pytest.fixture(scope="module")
 def star(tmp_path_factory: pytest.TempPathFactory) -> FleetRun:
     run = run_fleet(tmp_path_factory.mktemp("cpf_star"), str(SCENARIOS / "cpf_star.toml"),
-                    "--duration", "14", timeout=300)
+                    "--duration", "12", timeout=300)
     assert run.proc.returncode == 0, run.proc.stderr
     return run
 
@@ -101,7 +101,7 @@ def test_star_all_eight_pass_without_deadlock(star: FleetRun) -> None:
 
 
 @pytest.mark.xfail(strict=True, reason="issue 8 open: one-tick-old estimates of a higher-"
-                   "priority vehicle whose rate jumps; measured 0.97 m (docs/cpf.md)")
+                   "priority vehicle whose rate jumps; measured 0.96-0.97 m (docs/cpf.md)")
 def test_star_no_distance_below_the_safety_distance(star: FleetRun) -> None:
     s = star.summary
     assert s["min_vehicle_distance_m"] >= s["safety_distance_m"]
