@@ -73,7 +73,9 @@ def main() -> int:
         "sent": sum(result["sent"].values()),
         "expected_drops": result["expected_drops"],
         "malformed_dropped": s["messages"]["malformed_dropped"],
-        "crashed_processes": len(crashed), "exit_code": proc.returncode,
+        "crashed_processes": [f"{p['role']}-{p['id']}: exit {p['exit_code']}" for p in crashed],
+        "exit_code": proc.returncode,
+        "by_class": s["messages"]["by_class"]["malformed_dropped"],
         "publish_rate_per_s": round(sum(result["sent"].values()) / result["seconds"], 1),
         "fuzz_and_drain_s": round(drain_s, 2),
     }

@@ -111,7 +111,8 @@ class Node:
         stats = {"role": self.role, "id": self.ident, "incarnation": self.incarnation,
                  "cpu_s": time.process_time(),
                  **self.counters.as_dict(), **(extra or {})}
-        (self.run_dir / "stats" / f"{self.out_name}.json").write_text(json.dumps(stats, indent=1))
+        (self.run_dir / "stats" / f"{self.out_name}.json").write_text(
+            json.dumps(stats, indent=1, default=_plain))
         if series is not None:
             (self.run_dir / "series").mkdir(parents=True, exist_ok=True)
             np.savez(self.run_dir / "series" / f"{self.out_name}.npz", **series)
@@ -146,3 +147,12 @@ class SeriesLog:
             else:
                 out[k] = np.array([np.nan if v is None else float(v) for v in vals])
         return out
+
+
+def _plain(x: Any) -> Any:
+    """numpy scalars and arrays in stats become plain JSON numbers and lists."""
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(f"{type(x).__name__} is not JSON serializable")
