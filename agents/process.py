@@ -32,6 +32,7 @@ from shoal.net import LinkModel, links_from_scenario
 from shoal.node import Node, SeriesLog
 
 SAFE_STOP = np.zeros(2)
+PATH_WAIT_S = 0.5  # wall s an agent waits for a live neighbour's PathInfo of the last tick
 WORLD_GONE_GRACE_S = 5.0  # wall s without the world's token before the agent gives up
 
 
@@ -61,6 +62,11 @@ class Agent:
         self.priorities: dict[int, int] = {}
         self.pose = np.array(self.vehicle["start"], float)
         self.lock = threading.Lock()
+        self.heard = threading.Condition(self.lock)  # a PathInfo arrived (before loss emulation)
+        self.path_heard: dict[int, float] = {}  # neighbour id -> send time of its latest PathInfo
+        self.live_agents: set[int] = set()
+        self.world_heard: dict[float, int] = {}  # tick time -> world messages heard for it
+        self.lockstep = sc["run"]["mode"] == "lockstep"
         self.log = SeriesLog()
         self.qp_infeasible_reported = False
         self.last_u = np.zeros(2)
@@ -81,13 +87,42 @@ class Agent:
         if msg.id == self.vid:
             return
         with self.lock:
+            self.path_heard[msg.id] = max(msg.t, self.path_heard.get(msg.id, -1.0))
+            self.heard.notify_all()
             t_rx = self.link(f"vehicle{msg.id}->vehicle{self.vid}").deliver(
                 msg.t, self.pose[:2], np.asarray(msg.pose[:2]))
-            if t_rx is not None:
-                self._queue(t_rx, "path", msg)
+            if t_rx is not None:  # sent during tick k: usable from tick k+1 on, never racing k
+                self._queue(max(t_rx, msg.t + self.dt), "path", msg)
+
+    def on_agent_alive(self, key: str, up: bool) -> None:
+        vid = int(key.rsplit("/", 1)[1])
+        with self.lock:
+            (self.live_agents.add if up else self.live_agents.discard)(vid)
+            self.heard.notify_all()
+
+    def _await_neighbour_paths(self, t: float) -> None:
+        """Lockstep: if the previous tick was a PathInfo tick, wait (bounded) until every live
+        neighbour's PathInfo of that tick is here, so deliveries do not depend on thread timing.
+        Loss is decided afterwards by the link model, as if on the air."""
+        t_prev = t - self.dt
+        if not self.lockstep or t_prev < -1e-9:
+            return
+        k = round(t_prev / self.path_period)
+        if abs(k * self.path_period - t_prev) > 1e-6:
+            return
+        others = self.live_agents - {self.vid}
+        self.heard.wait_for(lambda: all(self.path_heard.get(j, -1.0) >= t_prev - 1e-6
+                                        for j in others & self.live_agents)
+                            or self.node.stop.is_set(), PATH_WAIT_S)
+
+    def _heard_from_world(self, t: float) -> None:
+        t = round(t, 6)
+        self.world_heard[t] = self.world_heard.get(t, 0) + 1
+        self.heard.notify_all()
 
     def on_target(self, key: str, msg: TargetState) -> None:
         with self.lock:
+            self._heard_from_world(msg.t)
             t_rx = self.link(f"target{msg.id}->vehicle{self.vid}").deliver(
                 msg.t, self.pose[:2], np.asarray(msg.pose[:2]))
             if t_rx is not None:
@@ -97,6 +132,7 @@ class Agent:
         if msg.observer != self.vid:
             return
         with self.lock:
+            self._heard_from_world(msg.t)
             corners = np.asarray(msg.corners, float).reshape(-1, 4, 2)
             for oid, c in zip(msg.ids, corners, strict=True):
                 if oid not in self.obstacles:
@@ -166,6 +202,13 @@ class Agent:
                 return
             self.pose = np.asarray(msg.pose)
             self.t = msg.t
+            self._await_neighbour_paths(msg.t)
+            if self.lockstep and msg.pre:  # the world's messages of this tick come first
+                t_key = round(msg.t, 6)
+                self.heard.wait_for(lambda: self.world_heard.get(t_key, 0) >= msg.pre
+                                    or self.node.stop.is_set(), PATH_WAIT_S)
+            for old in [k for k in self.world_heard if k < msg.t - 1e-6]:
+                del self.world_heard[old]
             self._deliver_due(msg.t)
             obs = Observation(t=msg.t, dt=self.dt, tick=msg.tick, pose=self.pose,
                               vel=np.asarray(msg.vel), neighbours=dict(self.neighbours),
@@ -214,8 +257,9 @@ class Agent:
             self.qp_infeasible_reported = True  # one Event per run; all are counted in series
             node.publish(keys.events, Event(t=state.t, level="warning", source=f"agent-{self.vid}",
                                             text=f"QP {qp.status}: fallback command applied"))
-        if state.t + 1e-9 >= self.next_path_t:
-            self.next_path_t += self.path_period
+        if state.t + 1e-9 >= self.next_path_t:  # on the fleet-wide schedule k * path_period
+            self.next_path_t = (math.floor(state.t / self.path_period + 1e-6) + 1) \
+                * self.path_period
             self.path_seq += 1
             node.publish(keys.path(self.vid), PathInfo(
                 id=self.vid, t=state.t, gamma=float(out.gamma), gamma_dot=float(out.gamma_dot),
@@ -241,6 +285,7 @@ def main(node: Node, vid: int) -> int:
     node.subscribe(keys.state(vid), VehicleState, agent.on_state)
     node.subscribe(keys.clock, Clock, agent.on_clock)
     node.bus.watch_alive(keys.alive("world", 0), agent.on_world_alive)
+    node.bus.watch_alive(keys.alive("agent", "*"), agent.on_agent_alive)
     node.bus.watch_alive(keys.alive("supervisor", 0), agent.on_supervisor_alive)
     node.announce()
     node.stop.wait()

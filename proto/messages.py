@@ -140,7 +140,8 @@ class VehicleState(Message):
     """Measured state of one vehicle at `tick` (noise per the scenario).
 
     pose = [x, y, psi] (east, north, heading from east, rad); vel = [v_f, omega] for a unicycle,
-    [vx, vy] for an integrator."""
+    [vx, vy] for an integrator. `pre` counts the messages of this tick the world published for
+    this vehicle before this one (target reports, its detections): the agent waits for them."""
 
     KIND: ClassVar[str] = "state"
     id: int = _f("int", lo=1)
@@ -148,6 +149,7 @@ class VehicleState(Message):
     t: float = _f("float", lo=0.0)
     pose: list = _f("vec", length=3)
     vel: list = _f("vec", length=2)
+    pre: int = _f("int", 0, hi=MAX_ARRAY)
 
 
 @_register

@@ -168,12 +168,14 @@ class World:
 
     def publish_tick(self, k: int, t: float) -> None:
         keys = self.node.keys
+        pre = {vid: 0 for vid in self.ids}
         # targets and detections first: on the same session they reach an agent before its
         # state for tick k, so what it sees at tick k does not depend on thread timing
         for j, (tid, period) in enumerate(zip(self.target_ids, self.report_period, strict=True)):
             if k % max(1, int(round(period / self.dt))) == 0:
                 self.node.publish(keys.target(tid), TargetState(
                     id=tid, t=t, pose=self.x[self.n + j, :3].tolist(), seq=k))
+                pre = {vid: n + 1 for vid, n in pre.items()}
         if self.obstacles:
             seen = detect_from_scenario(self.obstacles, self.x[:self.n, :3], t, self.sensor_range)
             for vid, det in zip(self.ids, seen, strict=True):
@@ -181,10 +183,11 @@ class World:
                     corners = [c.tolist() for oid in sorted(det) for c in det[oid]]
                     self.node.publish(keys.obstacles, Obstacles(t=t, ids=sorted(det),
                                                                 corners=corners, observer=vid))
+                    pre[vid] += 1
         for i, vid in enumerate(self.ids):
             pose, vel = self.measured(i)
             self.node.publish(keys.state(vid), VehicleState(id=vid, tick=k, t=t, pose=pose,
-                                                            vel=vel))
+                                                            vel=vel, pre=pre[vid]))
         self.node.publish(keys.clock, Clock(tick=k, t=t, dt=self.dt, paused=self.paused))
 
     def apply_commands(self, t: float) -> None:
@@ -247,7 +250,7 @@ class World:
             self.log.append(t=t, pose=self.x[:, :3].ravel().copy(),
                             vel=self.x[:, 3:5].ravel().copy())
             self.publish_tick(k, t)
-            if k == self.ticks:
+            if k == self.ticks and realtime:
                 break
             if realtime:
                 target = wall0 + (k + 1) * self.dt
@@ -261,6 +264,8 @@ class World:
                                               timeout):
                         self.timeouts += 1
                         self.unresponsive |= self._live_agents() - set(self.cmds)
+            if k == self.ticks:  # the last tick is answered (and logged) too, not integrated
+                break
             with self.cond:
                 self.apply_commands(t)
                 self.tick = -1

@@ -5,7 +5,7 @@ import signal
 
 import numpy as np
 import pytest
-from fleet import run_fleet, run_info, start_fleet, wait_for
+from fleet import SCENARIOS, run_fleet, run_info, start_fleet, wait_for
 from mcap.reader import make_reader
 
 from proto import Command, DecodeError, VehicleState, decode
@@ -199,3 +199,19 @@ def test_ctrl_c_stops_every_process_and_keeps_the_recording(tmp_path):
     assert 0 < s["sim_time_s"] < 100000
     with open(out / "run.mcap", "rb") as fh:  # closed cleanly: the summary section is there
         assert make_reader(fh).get_summary().statistics.message_count > 0
+
+
+def test_same_seed_gives_the_same_run_through_real_processes(tmp_path):
+    """Lockstep + seeded link models: two runs of CMPF under bursty loss are identical."""
+    args = (str(SCENARIOS / "cmpf_auv.toml"), "--duration", "25", "--seed", "5", "--set",
+            'network.loss={model="gilbert_elliott", rate=0.3, burst=3}')
+    runs = [run_fleet(tmp_path / f"r{i}", *args) for i in (1, 2)]
+    for r in runs:
+        assert r.proc.returncode == 0, r.proc.stderr
+    for vid in (1, 2, 3):
+        a, b = (np.load(r.run_dir / "series" / f"agent-{vid}.npz") for r in runs)
+        assert len(a["t"]) == 251
+        assert np.array_equal(a["u"], b["u"]) and np.array_equal(a["gamma"], b["gamma"])
+    for r in runs:  # the loss was real (counters of the final tick's messages may differ:
+        # whether they arrive before the world ends the run is not part of the run)
+        assert sum(link["dropped"] for link in r.summary["links"].values()) > 0
