@@ -112,7 +112,7 @@ class Node:
                  "cpu_s": time.process_time(),
                  **self.counters.as_dict(), **(extra or {})}
         (self.run_dir / "stats" / f"{self.out_name}.json").write_text(
-            json.dumps(stats, indent=1, default=_plain))
+            json.dumps(stats, indent=1, default=json_default))
         if series is not None:
             (self.run_dir / "series").mkdir(parents=True, exist_ok=True)
             np.savez(self.run_dir / "series" / f"{self.out_name}.npz", **series)
@@ -149,7 +149,7 @@ class SeriesLog:
         return out
 
 
-def _plain(x: Any) -> Any:
+def json_default(x: Any) -> Any:
     """numpy scalars and arrays in stats become plain JSON numbers and lists."""
     if isinstance(x, np.generic):
         return x.item()

@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from shoal.node import json_default
+
 
 @dataclass
 class RunData:
@@ -151,13 +153,5 @@ def build_summary(d: RunData) -> dict[str, Any]:
 
 def write_summary(d: RunData) -> dict[str, Any]:
     summary = build_summary(d)
-    (d.run_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=_json_default))
+    (d.run_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=json_default))
     return summary
-
-
-def _json_default(x: Any) -> Any:
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    raise TypeError(type(x).__name__)
