@@ -28,11 +28,13 @@ from proto import (
     TargetState,
     VehicleState,
 )
+from shoal.control.resync import closest_gamma, consensus_gamma
 from shoal.net import LinkModel, links_from_scenario
 from shoal.node import Node, SeriesLog
 
 SAFE_STOP = np.zeros(2)
 PATH_WAIT_S = 0.5  # wall s an agent waits for a live neighbour's PathInfo of the last tick
+COORDINATED = ("nominal", "fosm", "fosm-do", "cpf")  # controllers with a gamma consensus
 WORLD_GONE_GRACE_S = 5.0  # wall s without the world's token before the agent gives up
 
 
@@ -75,6 +77,8 @@ class Agent:
         self.supervisor_lost_s: float | None = None  # sim time the supervisor went away
         self.t = 0.0
         self.world_up = False
+        # a restarted agent re-initialises its path variable (docs/faults.md)
+        self.resync_pending = node.incarnation > 0 and hasattr(self.controller, "gamma")
 
     def link(self, name: str) -> LinkModel:
         model = self.links.get(name)
@@ -216,8 +220,35 @@ class Agent:
                               obstacles=dict(self.obstacles), new_obstacles=self.new_obstacles,
                               priorities=dict(self.priorities))
             self.new_target = self.new_obstacles = False
-            out = self.safe_step(obs)
+            if self.resync_pending and not self.resync(obs):
+                # coordinated, restarted, no neighbour heard yet: hold still (safe stop)
+                gamma = float(self.controller.gamma)
+                out = ControlOutput(u=SAFE_STOP.copy(), gamma=gamma, gamma_dot=0.0)
+            else:
+                out = self.safe_step(obs)
             self.emit(msg, out)
+
+    def resync(self, obs: Observation) -> bool:
+        """Re-initialise a restarted agent's gamma: the neighbours' consensus (coordinated
+        controllers, once one is heard) or the closest point of its own finite path. True once
+        done (or when neither applies: it keeps gamma0)."""
+        if self.vehicle["controller"] in COORDINATED:
+            gamma = consensus_gamma(self.neighbours.values(), obs.t)
+            if gamma is None:
+                return False
+        else:
+            path = getattr(self.controller, "path", None)
+            length = float(getattr(path, "length", math.inf))
+            if path is None or not math.isfinite(length):
+                self.resync_pending = False
+                return True
+            gamma = closest_gamma(path, self.pose, length)
+        self.controller.gamma = gamma
+        self.resync_pending = False
+        self.node.publish(self.node.keys.events, Event(
+            t=obs.t, level="info", source=f"agent-{self.vid}",
+            text=f"restarted: gamma re-initialised to {gamma:.3f}"))
+        return True
 
     def safe_step(self, obs: Observation) -> ControlOutput:
         """controller.step, guarded: a non-finite or failing result becomes the safe stop."""

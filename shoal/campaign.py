@@ -52,8 +52,39 @@ def run_result(run_dir: Path, exit_code: int | None, error: str = "") -> dict[st
         deadlock=False,  # set by the caller, who knows the planned duration
         malformed_dropped=s.get("messages", {}).get("malformed_dropped", 0),
         faults=s.get("faults", {}).get("injected", []),
+        coordination_error_max=s.get("coordination_error_max"),
     )
+    agent_restarts = [r["t"] for r in s.get("restarts", []) if r["process"].startswith("agent-")]
+    if agent_restarts and s.get("coordination_error_max") is not None:
+        row["coordination_recovery_s"] = coordination_recovery(run_dir, agent_restarts[0])
     return row
+
+
+def coordination_recovery(run_dir: Path, t_restart: float, threshold: float = 4.0) -> float | None:
+    """Sim s from an agent restart until the coordination error max_i,j |gamma_i - gamma_j|
+    is below `threshold` for good (0 if it never reaches it after the restart); None if the
+    agents left no gamma series."""
+    import tomllib
+
+    from shoal.summary import RunData
+
+    sc = tomllib.loads((run_dir / "scenario.toml").read_text())
+    d = RunData.load(run_dir, sc, [], 0.0)
+    series = [d.agent_series(v["id"]) for v in sc["vehicles"]]
+    if not series or any("gamma" not in s or not len(s["t"]) for s in series):
+        return None
+    ticks = [np.round(np.asarray(s["t"], float), 6) for s in series]
+    common = ticks[0]
+    for tk in ticks[1:]:
+        common = np.intersect1d(common, tk)
+    common = common[common >= t_restart]
+    if not len(common):
+        return None
+    g = np.column_stack([np.asarray(s["gamma"], float)[np.isin(tk, common)]
+                         for s, tk in zip(series, ticks, strict=True)])
+    err = g.max(axis=1) - g.min(axis=1)
+    bad = np.nonzero(err >= threshold)[0]
+    return 0.0 if not len(bad) else float(common[bad[-1]] - t_restart)
 
 
 def fold(rows: list[dict[str, Any]]) -> dict[str, Any]:
