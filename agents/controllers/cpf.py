@@ -75,6 +75,8 @@ class CooperativePathFollowing:
             theta_max=self._positive(p, "theta_max", d.theta_max, pk),
             active_tol=self._positive(p, "active_tol", d.active_tol, pk),
             reciprocal=param(p, "reciprocal", d.reciprocal, pk),
+            accel_max=self._positive(p, "accel_max", d.accel_max, pk),
+            u_accel_max=self._positive(p, "u_accel_max", d.u_accel_max, pk),
         )
         if "path" not in vehicle:
             raise ScenarioError(f"{key}.path", "required by controller 'cpf'")
@@ -88,6 +90,8 @@ class CooperativePathFollowing:
         self.gated = bool(scenario.get("priorities", True))
         self.gamma = float(vehicle.get("gamma0", 0.0))
         self.overtaken: int | None = None  # neighbour this vehicle overtakes while trapped
+        self.theta_prev: float | None = None  # last rate and command (rate bounds, 4.30r/4.27r)
+        self.u_prev: np.ndarray | None = None
 
     @staticmethod
     def _positive(p: dict[str, Any], name: str, default: float, pk: str) -> float:
@@ -108,7 +112,12 @@ class CooperativePathFollowing:
             x_d = np.array([n.extra["xd"], n.extra["yd"]]) + grad * n.gamma_dot * age
         else:
             return None, gamma
-        return NeighbourEstimate(n.id, x, u, gamma, float(n.gamma_dot), x_d, grad), gamma
+        # (4.30r)/(4.27r): j's rate and command may have changed by up to a age since the
+        # message (the fleet shares [controller], so j's bounds are ours); no bound: thesis rows
+        a, a_u = self.gains.accel_max, self.gains.u_accel_max
+        return NeighbourEstimate(n.id, x, u, gamma, float(n.gamma_dot), x_d, grad,
+                                 theta_change=a * age if np.isfinite(a) else 0.0,
+                                 u_change=a_u * age if np.isfinite(a_u) else 0.0), gamma
 
     def _update_overtake(self, outer: CpfSolution, priorities: dict[int, int],
                          x_d: np.ndarray, obs: Observation,
@@ -162,9 +171,12 @@ class CooperativePathFollowing:
             est.mutual = not self.gated or self.id not in priorities or j not in priorities
             outer_nb.append(est)
             inner_nb.append(est)
-        outer = cooperative_rate(self.gamma, x_d, grad, outer_nb, self.gains)
+        outer = cooperative_rate(self.gamma, x_d, grad, outer_nb, self.gains,
+                                 theta_prev=self.theta_prev, dt=obs.dt)
         theta = float(outer.value)
-        inner = safe_pf_command(x, x_d, grad, theta, inner_nb, self.gains)
+        inner = safe_pf_command(x, x_d, grad, theta, inner_nb, self.gains, u_prev=self.u_prev,
+                                dt=obs.dt)
+        self.theta_prev, self.u_prev = theta, np.asarray(inner.value, float).copy()
         self._update_overtake(outer, priorities, x_d, obs, outer_nb)
         failed = [r.status for r in (outer, inner) if r.status != "solved"]
         report = QPReport(status=failed[0] if failed else "solved",

@@ -35,6 +35,19 @@ without the estimate (reciprocal barrier certificates):
 the two rows add up to h_dot >= -beta h. One-sided pairs (gated, (4.33)-(4.34)) keep the thesis
 rows with the estimates.
 
+Delayed estimates (robust rows) [ours]: in lockstep vehicle i solves tick k with neighbour j's
+PathInfo of tick k-1, extrapolated by its age; gamma_hat_j and x_hat_j are then exact, but j's
+CURRENT rate theta_j(k) and command u_j(k) are not known (j solves at the same time). With
+`accel_max` (path acceleration bound a, m/s^2) every vehicle keeps its rate and command within
+one tick's change of its previous ones, |theta_i - theta_i(k-1)| <= a dt, |u_ik - u_ik(k-1)| <=
+a_u dt per axis (a_u = `u_accel_max`), also in its fallbacks; a neighbour's estimate then
+carries the bounds `theta_change` = a age and `u_change` = a_u age, and the one-sided rows take
+the worst case of that change:
+    n^T grad_i theta_i >= n^T grad_j theta_hat_j + |n^T grad_j| dtheta_j - beta2 h     (4.30r)
+    n^T u_i >= n^T u_hat_j + |n|_1 du_j - beta1 h                                    (4.27r)
+For straight paths, |p + dt w| >= |p| + dt n^T w (convexity of the norm) gives h(k+1) >=
+(1 - beta dt) h(k) for every admissible theta_j(k), u_j(k): the discrete-time CBF condition.
+
 A barrier row is reported active when C (the row's value minus its bound) is <= `active_tol` at
 the solution (the thesis states no tolerance).
 
@@ -76,6 +89,8 @@ class CpfGains:
     theta_max: float = float("inf")  # |theta_i| bound in the outer QP, m/s
     active_tol: float = 1e-4  # |C| below which a barrier row counts as active, m/s
     reciprocal: bool = True  # mutual pairs share the barrier (see the module docstring)
+    accel_max: float = float("inf")  # |theta(k) - theta(k-1)| <= accel_max dt, m/s^2 [ours]
+    u_accel_max: float = float("inf")  # per-axis |u(k) - u(k-1)| <= u_accel_max dt, m/s^2
 
 
 @dataclass
@@ -91,6 +106,8 @@ class NeighbourEstimate:
     grad: np.ndarray  # grad x_dj(gamma_hat_j), its path tangent
     mutual: bool = False  # j also implements the barrier toward i (ungated pair)
     consensus: bool = True  # j is in the consensus sum (4.28) (False: barrier only)
+    theta_change: float = 0.0  # bound on |theta_j(now) - theta_hat_j|, m/s (robust row 4.30r)
+    u_change: float = 0.0  # per-axis bound on |u_j(now) - u_hat_j|, m/s (robust row 4.27r)
 
 
 @dataclass
@@ -152,10 +169,22 @@ def consensus_clf(gamma: float, neighbours: Sequence[NeighbourEstimate]) -> floa
     return len(neighbours) * (gamma - mean) ** 2
 
 
+def _rate_box(prev: np.ndarray | None, change: np.ndarray, bound: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds [-bound, bound] intersected with prev +- change (no previous value, or a change
+    that is not finite: no rate bound)."""
+    if prev is None:
+        return -bound, bound
+    change = np.where(np.isfinite(change), change, np.inf)
+    return np.maximum(-bound, prev - change), np.minimum(bound, prev + change)
+
+
 def cooperative_rate(gamma: float, x_d: np.ndarray, grad: np.ndarray,
-                     neighbours: Sequence[NeighbourEstimate], gains: CpfGains) -> CpfSolution:
+                     neighbours: Sequence[NeighbourEstimate], gains: CpfGains,
+                     theta_prev: float | None = None, dt: float = 0.0) -> CpfSolution:
     """Outer cooperative QP (4.29)-(4.30) (or (4.34) when `neighbours` is the gated set):
-    the path-variable rate theta_i."""
+    the path-variable rate theta_i. With `theta_prev` and finite `gains.accel_max`, theta_i
+    stays within accel_max dt of it (always, also in the fallbacks)."""
     rows, lo, hi, ids, offsets = [], [], [], [], []
     if neighbours:
         # (4.28) Vc_dot + alpha2 Vc <= mu  ->  a theta - mu <= b - alpha2 Vc
@@ -172,7 +201,9 @@ def cooperative_rate(gamma: float, x_d: np.ndarray, grad: np.ndarray,
         if n.mutual and gains.reciprocal:
             rhs = -0.5 * gains.beta2 * (d - gains.safety_distance)
         else:
-            rhs = float(nrm @ n.grad) * n.theta - gains.beta2 * (d - gains.safety_distance)
+            # (4.30r): worst case of j's rate change since its message
+            rhs = float(nrm @ n.grad) * n.theta + abs(float(nrm @ n.grad)) * n.theta_change \
+                - gains.beta2 * (d - gains.safety_distance)
         rows.append([float(nrm @ grad), 0.0])
         lo.append(rhs)
         hi.append(np.inf)
@@ -180,19 +211,26 @@ def cooperative_rate(gamma: float, x_d: np.ndarray, grad: np.ndarray,
         offsets.append(rhs)
     P = np.diag([2.0, 2.0 * gains.p2])
     c = np.array([-2.0 * gains.v_d, 0.0])
-    bound = np.array([gains.theta_max, np.inf])
-    res = _solve(P, c, rows, lo, hi, -bound, bound)
+    prev = None if theta_prev is None else np.array([theta_prev, 0.0])
+    change = np.array([gains.accel_max * dt, np.inf])
+    x_l, x_u = _rate_box(prev, change, np.array([gains.theta_max, np.inf]))
+    # theta_max yields to the rate bound (a rate left above it comes back at accel_max)
+    r_l, r_u = _rate_box(prev, change, np.array([np.inf, np.inf]))
+    if x_l[0] > x_u[0]:
+        x_l, x_u = r_l, r_u
+    res = _solve(P, c, rows, lo, hi, x_l, x_u)
     if res.x is None and np.isfinite(gains.theta_max):
         # theta_max yields to the barriers: a row needing |theta| > theta_max to stay safe wins
         us = res.solve_us
-        res = _solve(P, c, rows, lo, hi)
+        res = _solve(P, c, rows, lo, hi, r_l, r_u)
         res.solve_us += us
     fallback = res.x is None
     if fallback:
         status, us = res.status, res.solve_us
-        res = _relaxed(P, c, rows, lo, hi, bound, first=1 if neighbours else 0)
-        if res.x is None:
-            return CpfSolution(np.array(0.0), 0.0, status, us + res.solve_us, fallback=True)
+        res = _relaxed(P, c, rows, lo, hi, x_l, x_u, first=1 if neighbours else 0)
+        if res.x is None:  # theta = 0, or as close to it as the rate bound allows
+            theta0 = float(np.clip(0.0, x_l[0], x_u[0]))
+            return CpfSolution(np.array(theta0), 0.0, status, us + res.solve_us, fallback=True)
         res.status, res.solve_us = status, us + res.solve_us
     theta = float(res.x[0])
     first = 1 if neighbours else 0
@@ -201,12 +239,13 @@ def cooperative_rate(gamma: float, x_d: np.ndarray, grad: np.ndarray,
                        _active(barrier, gains), barrier, fallback)
 
 
-def _relaxed(P: np.ndarray, c: np.ndarray, rows: list, lo: list, hi: list, bound: np.ndarray,
-             first: int):
-    """Outer QP with a slack s_j >= 0 added to each barrier row (rows[first:])."""
+def _relaxed(P: np.ndarray, c: np.ndarray, rows: list, lo: list, hi: list, x_l: np.ndarray,
+             x_u: np.ndarray, first: int):
+    """Outer QP with a slack s_j >= 0 added to each barrier row (rows[first:]), within the
+    variable bounds x_l, x_u (theta_max and the rate bound)."""
     m = len(rows) - first
     if m == 0:
-        return solve_qp(P, c, x_l=-bound, x_u=bound)
+        return solve_qp(P, c, x_l=x_l, x_u=x_u)
     n = P.shape[0]
     P2 = np.zeros((n + m, n + m))
     P2[:n, :n] = P
@@ -215,14 +254,16 @@ def _relaxed(P: np.ndarray, c: np.ndarray, rows: list, lo: list, hi: list, bound
     G[:, :n] = np.array(rows, float)
     G[first:, n:] = np.eye(m)  # row + s_j >= rhs
     return solve_qp(P2, np.concatenate([c, np.zeros(m)]), G, h_u=np.array(hi, float),
-                    h_l=np.array(lo, float), x_l=np.concatenate([-bound, np.zeros(m)]),
-                    x_u=np.concatenate([bound, np.full(m, np.inf)]))
+                    h_l=np.array(lo, float), x_l=np.concatenate([x_l, np.zeros(m)]),
+                    x_u=np.concatenate([x_u, np.full(m, np.inf)]))
 
 
 def safe_pf_command(x: np.ndarray, x_d: np.ndarray, grad: np.ndarray, theta: float,
-                    neighbours: Sequence[NeighbourEstimate], gains: CpfGains) -> CpfSolution:
+                    neighbours: Sequence[NeighbourEstimate], gains: CpfGains,
+                    u_prev: np.ndarray | None = None, dt: float = 0.0) -> CpfSolution:
     """Inner safe PF QP (4.26)-(4.27) (or (4.33) when `neighbours` is the gated set): the
-    velocity command u_i."""
+    velocity command u_i. With `u_prev` and finite `gains.u_accel_max`, each axis stays within
+    u_accel_max dt of it; the fallback (u = 0) is then clipped to that box."""
     e = np.asarray(x, float) - x_d
     # (4.26) e^T u - delta <= e^T grad theta - alpha1 V,  V = 1/2 |e|^2
     rows = [[e[0], e[1], -1.0]]
@@ -234,17 +275,22 @@ def safe_pf_command(x: np.ndarray, x_d: np.ndarray, grad: np.ndarray, theta: flo
         if n.mutual and gains.reciprocal:
             rhs = -0.5 * gains.beta1 * (d - gains.safety_distance)
         else:
-            rhs = float(nrm @ n.u) - gains.beta1 * (d - gains.safety_distance)
+            # (4.27r): worst case of j's command change since its message
+            rhs = float(nrm @ n.u) + float(np.abs(nrm).sum()) * n.u_change \
+                - gains.beta1 * (d - gains.safety_distance)
         rows.append([nrm[0], nrm[1], 0.0])
         lo.append(rhs)
         hi.append(np.inf)
         ids.append(n.id)
         offsets.append(rhs)
     P = np.diag([2.0, 2.0, 2.0 * gains.p1])
-    bound = np.array([gains.u_max, gains.u_max, np.inf])
-    res = _solve(P, np.zeros(3), rows, lo, hi, -bound, bound)
-    if res.x is None:
-        return CpfSolution(np.zeros(2), 0.0, res.status, res.solve_us, fallback=True)
+    prev = None if u_prev is None else np.array([*np.asarray(u_prev, float)[:2], 0.0])
+    change = np.array([gains.u_accel_max * dt] * 2 + [np.inf])
+    x_l, x_u = _rate_box(prev, change, np.array([gains.u_max, gains.u_max, np.inf]))
+    res = _solve(P, np.zeros(3), rows, lo, hi, x_l, x_u)
+    if res.x is None:  # stop, or brake as hard as the rate bound allows
+        u0 = np.clip(np.zeros(2), x_l[:2], x_u[:2])
+        return CpfSolution(u0, 0.0, res.status, res.solve_us, fallback=True)
     u = res.x[:2]
     barrier = {j: float(np.dot(rows[1 + k][:2], u) - offsets[k]) for k, j in enumerate(ids)}
     return CpfSolution(u, float(res.x[2]), res.status, res.solve_us, _active(barrier, gains),
