@@ -56,7 +56,9 @@ def zenoh_config(opts: ZenohOptions) -> zenoh.Config:
         "connect/timeout_ms": 10000 if opts.connect else -1,
         "connect/retry": {"period_init_ms": 50, "period_max_ms": 1000,
                           "period_increase_factor": 2},
-        "transport/link/tx/lease": 2000,
+        # a silent peer is dropped after the lease: 5 s (keep-alive every 1.25 s) rides out a
+        # CPU-starved 2-core machine running a 13-process fleet; the default is 10 s
+        "transport/link/tx/lease": 5000,
         # a hung subscriber stalls a BLOCK publisher for this long (us), then its link closes;
         # the default 5 s would stall the whole lockstep fleet behind one frozen process
         "transport/link/tx/queue/congestion_control/block/wait_before_close": 200000,
