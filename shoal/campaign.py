@@ -60,10 +60,11 @@ def run_result(run_dir: Path, exit_code: int | None, error: str = "") -> dict[st
     return row
 
 
-def coordination_recovery(run_dir: Path, t_restart: float, threshold: float = 4.0) -> float | None:
+def coordination_recovery(run_dir: Path, t_restart: float,
+                          threshold: float = 4.0) -> dict[str, float | None] | None:
     """Sim s from an agent restart until the coordination error max_i,j |gamma_i - gamma_j|
-    is below `threshold` for good (0 if it never reaches it after the restart); None if the
-    agents left no gamma series."""
+    is first below `threshold` (`below_s`) and until it stays below to the end
+    (`stays_below_s`, 0 if never above); None if the agents left no gamma series."""
     import tomllib
 
     from shoal.summary import RunData
@@ -84,7 +85,9 @@ def coordination_recovery(run_dir: Path, t_restart: float, threshold: float = 4.
                          for s, tk in zip(series, ticks, strict=True)])
     err = g.max(axis=1) - g.min(axis=1)
     bad = np.nonzero(err >= threshold)[0]
-    return 0.0 if not len(bad) else float(common[bad[-1]] - t_restart)
+    good = np.nonzero(err < threshold)[0]
+    return {"below_s": float(common[good[0]] - t_restart) if len(good) else None,
+            "stays_below_s": 0.0 if not len(bad) else float(common[bad[-1]] - t_restart)}
 
 
 def fold(rows: list[dict[str, Any]]) -> dict[str, Any]:

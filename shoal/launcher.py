@@ -38,7 +38,7 @@ from shoal.transport import ZenohBus, ZenohOptions, free_port
 DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "default.toml"
 AGENT_EXIT_GRACE_S = 15.0
 STOP_GRACE_S = 20.0
-RESTART_UP_TIMEOUT_S = 60.0  # wall s a restarted process has to declare itself alive
+RESTART_UP_TIMEOUT_S = 20.0  # wall s the clock waits for a restarted process's token
 
 
 class RunFailed(ShoalError):
@@ -306,8 +306,9 @@ class Launcher:
         self.paused_by_us = action == "pause"
 
     def service_faults(self, watcher: ZenohBus) -> Child | None:
-        """Run due actions; resume the clock once every restarted process is alive again.
-        Returns a restarted child that never came up."""
+        """Resume the clock once every restarted process is alive again (or, if its token
+        was not seen within RESTART_UP_TIMEOUT_S while it runs, anyway: logged `up_timeout`).
+        Returns a restarted child that died before coming up."""
         now = time.monotonic()
         with self.fault_lock:
             waiting = list(self.waiting_up.items())
@@ -317,8 +318,13 @@ class Launcher:
                     del self.waiting_up[key]
                 self.fault_log.append({"t": round(self.progress_t, 3), "action": "up",
                                        "process": c.name, "incarnation": c.incarnation})
-            elif now > deadline:
+            elif c.proc.poll() is not None:
                 return c
+            elif now > deadline:
+                with self.fault_lock:
+                    del self.waiting_up[key]
+                self.fault_log.append({"t": round(self.progress_t, 3), "action": "up_timeout",
+                                       "process": c.name, "incarnation": c.incarnation})
         with self.fault_lock:
             if self.paused_by_us and not self.waiting_up:
                 self.control(watcher, "resume")
