@@ -69,6 +69,8 @@ class Agent:
         self.live_agents: set[int] = set()
         self.world_heard: dict[float, int] = {}  # tick time -> world messages heard for it
         self.lockstep = sc["run"]["mode"] == "lockstep"
+        self.priority_order = bool(sc["network"]["priority_order"])
+        self.desired_priority = {v["id"]: int(v.get("priority", v["id"])) for v in sc["vehicles"]}
         self.log = SeriesLog()
         self.qp_infeasible_reported = False
         self.last_u = np.zeros(2)
@@ -95,8 +97,25 @@ class Agent:
             self.heard.notify_all()
             t_rx = self.link(f"vehicle{msg.id}->vehicle{self.vid}").deliver(
                 msg.t, self.pose[:2], np.asarray(msg.pose[:2]))
-            if t_rx is not None:  # sent during tick k: usable from tick k+1 on, never racing k
-                self._queue(max(t_rx, msg.t + self.dt), "path", msg)
+            if t_rx is not None:  # sent during tick k: usable from tick k+1 on, never racing k,
+                # except from a higher-priority vehicle in priority order (it decided first)
+                first = self.priority_order and self._priority(msg.id) > self._priority(self.vid)
+                self._queue(max(t_rx, msg.t + (0.0 if first else self.dt)), "path", msg)
+
+    def _priority(self, vid: int) -> int:
+        return self.priorities.get(vid, self.desired_priority.get(vid, vid))
+
+    def _await_higher_priority(self, t: float) -> None:
+        """network.priority_order (lockstep): decide after every live higher-priority
+        neighbour has published its PathInfo of this tick, so its current rate and command
+        are used instead of last tick's (bounded wait; a cycle of differing priority vectors
+        only costs PATH_WAIT_S)."""
+        mine = self._priority(self.vid)
+        higher = {j for j in self.live_agents - {self.vid} if self._priority(j) > mine}
+        if higher:
+            self.heard.wait_for(lambda: all(self.path_heard.get(j, -1.0) >= t - 1e-6
+                                            for j in higher & self.live_agents)
+                                or self.node.stop.is_set(), PATH_WAIT_S)
 
     def on_agent_alive(self, key: str, up: bool) -> None:
         vid = int(key.rsplit("/", 1)[1])
@@ -207,6 +226,8 @@ class Agent:
             self.pose = np.asarray(msg.pose)
             self.t = msg.t
             self._await_neighbour_paths(msg.t)
+            if self.priority_order and self.lockstep:
+                self._await_higher_priority(msg.t)
             if self.lockstep and msg.pre:  # the world's messages of this tick come first
                 t_key = round(msg.t, 6)
                 self.heard.wait_for(lambda: self.world_heard.get(t_key, 0) >= msg.pre

@@ -45,6 +45,9 @@ SECTIONS: dict[str, dict[str, Any]] = {
     },
     "network": {
         "path_rate": 1.0,  # Hz of PathInfo messages between vehicles
+        # lockstep: within a tick, vehicles decide in priority order, each after the PathInfo
+        # of this tick of its higher-priority neighbours (needs path_rate = control_rate)
+        "priority_order": False,
         # Loss/latency emulation per link (shoal/net/links.py, docs/mpf.md); validated by
         # shoal.net.links_from_scenario, since a dict default is not type-checked here.
         "loss": {"model": "none"},  # none | bernoulli | gilbert_elliott | distance

@@ -100,8 +100,6 @@ def test_star_all_eight_pass_without_deadlock(star: FleetRun) -> None:
     assert changes["count"] == len(changes["times_s"]) > 0  # Algorithm 1 had to act here
 
 
-@pytest.mark.xfail(strict=True, reason="issue 8 open: one-tick-old estimates of a higher-"
-                   "priority vehicle whose rate jumps; measured 0.96-0.97 m (docs/cpf.md)")
 def test_star_no_distance_below_the_safety_distance(star: FleetRun) -> None:
     s = star.summary
     assert s["min_vehicle_distance_m"] >= s["safety_distance_m"]
