@@ -30,7 +30,9 @@ def test_live_fuzzing_of_every_key_is_counted_and_harmless(tmp_path):
         wait_for(lambda: len(ticks) > 20, "the fleet to be under way")
         result = fuzz(bus.publish, targets, PER_KEY, seed=5)
         after = ticks[-1]
-        wait_for(lambda: ticks[-1] > after + 50, "the fleet to keep ticking after the fuzz")
+        # past the convergence of the default scenario (its own test: steady error < 0.2)
+        wait_for(lambda: ticks[-1] > max(after + 50, 500), "the fleet to keep ticking",
+                 timeout=120)
         bus.publish(keys.control, encode(FleetControl(action="stop", source="test")))
         bus.close()
         _, stderr = proc.communicate(timeout=120)
@@ -41,4 +43,6 @@ def test_live_fuzzing_of_every_key_is_counted_and_harmless(tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert all(p["exit_code"] == 0 for p in s["processes"])
     assert s["messages"]["malformed_dropped"] == result["expected_drops"]
-    assert all(v["path_error_final"] < 0.2 for v in s["vehicles"])  # valid traffic unaffected
+    # valid traffic unaffected: every command in time (no failsafe), vehicles on their paths
+    assert s["failsafe"]["events"] == 0
+    assert all(v["path_error_final"] < 0.2 for v in s["vehicles"])
