@@ -283,6 +283,8 @@ class Launcher:
             c.injected = True
             c.signal_group(signal.SIGKILL)
             c.proc.wait()
+            # its token may outlive it here for a moment: a restart must wait for the new one
+            self.alive.discard(Keys(self.run_id).alive(c.role, c.ident))
         elif action.what == "restart":
             if self.run_lockstep():
                 self.control(watcher, "pause")  # sim time waits while the process boots
