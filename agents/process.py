@@ -33,6 +33,7 @@ from shoal.net import LinkModel, links_from_scenario
 from shoal.node import Node, SeriesLog
 
 SAFE_STOP = np.zeros(2)
+PEERS_WAIT_S = 20.0  # wall s an agent waits for the recorder before announcing itself
 PATH_WAIT_S = 0.5  # wall s an agent waits for a live neighbour's PathInfo of the last tick
 COORDINATED = ("nominal", "fosm", "fosm-do", "cpf")  # controllers with a gamma consensus
 WORLD_GONE_GRACE_S = 5.0  # wall s without the world's token before the agent gives up
@@ -339,6 +340,11 @@ def main(node: Node, vid: int) -> int:
     node.bus.watch_alive(keys.alive("world", 0), agent.on_world_alive)
     node.bus.watch_alive(keys.alive("agent", "*"), agent.on_agent_alive)
     node.bus.watch_alive(keys.alive("supervisor", 0), agent.on_supervisor_alive)
+    # Seeing the recorder's token means its subscriptions reached this process (declared
+    # first, same link): announce only then, so the first commands are recorded too.
+    recorder_up = threading.Event()
+    node.bus.watch_alive(keys.alive("recorder", 0), lambda k, up: up and recorder_up.set())
+    recorder_up.wait(PEERS_WAIT_S)
     node.announce()
     node.stop.wait()
     with agent.lock:
