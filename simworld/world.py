@@ -264,8 +264,8 @@ class World:
                                               timeout):
                         self.timeouts += 1
                         self.unresponsive |= self._live_agents() - set(self.cmds)
-            if k == self.ticks:  # the last tick is answered (and logged) too, not integrated
-                break
+            if k == self.ticks or self.node.stop.is_set():  # the last tick is answered (and
+                break  # logged) too, not integrated; a stop request is not a silent vehicle
             with self.cond:
                 self.apply_commands(t)
                 self.tick = -1
