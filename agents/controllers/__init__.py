@@ -27,8 +27,8 @@ def make_controller(vehicle: dict[str, Any], scenario: dict[str, Any], key: str)
     """Build vehicle `vehicle`'s controller; `key` names its table in errors."""
     name = vehicle.get("controller", "pf")
     if name not in CONTROLLERS:
-        raise ScenarioError(f"{key}.controller",
-                            f"unknown controller {name!r} (one of {', '.join(sorted(CONTROLLERS))})")
+        known = ", ".join(sorted(CONTROLLERS))
+        raise ScenarioError(f"{key}.controller", f"unknown controller {name!r} (one of {known})")
     module, cls = CONTROLLERS[name].split(":")
     return getattr(importlib.import_module(module), cls)(vehicle, scenario, key)
 

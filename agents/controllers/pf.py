@@ -8,8 +8,8 @@ import numpy as np
 
 from agents.controller import ControlOutput, Observation, param
 from agents.controllers import controller_params
-from shoal.errors import ScenarioError
 from shoal.control.pf import path_variable_rate, pf_error, pf_law
+from shoal.errors import ScenarioError
 from shoal.geometry.paths import path_from_table
 
 
