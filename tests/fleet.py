@@ -62,3 +62,26 @@ def run_info(run_dir: Path, timeout: float = 60.0) -> dict[str, Any]:
             return None
 
     return wait_for(read, f"{path}", timeout)
+
+
+def fleet_session(info: dict[str, Any], vehicle_ids: list[int], timeout: float = 60.0) -> Any:
+    """A ZenohBus on the run's endpoint that has seen the liveliness token of the world, the
+    supervisor and every agent: tokens come after a process's subscriptions, so from then on
+    what it publishes reaches all of them."""
+    import threading
+
+    from shoal.transport import ZenohBus, ZenohOptions
+
+    mode = "client" if info.get("mode") == "client" else "peer"
+    bus = ZenohBus(ZenohOptions(mode=mode, connect=[info["endpoint"]]))
+    seen: set[str] = set()
+    lock = threading.Lock()
+
+    def on_alive(key: str, up: bool) -> None:
+        with lock:
+            (seen.add if up else seen.discard)("/".join(key.split("/")[-2:]))
+
+    bus.watch_alive(f"shoal/{info['run_id']}/alive/**", on_alive)
+    need = {"world/0", "supervisor/0"} | {f"agent/{v}" for v in vehicle_ids}
+    wait_for(lambda: need <= seen, f"liveliness of {sorted(need)}", timeout)
+    return bus

@@ -5,7 +5,7 @@ import signal
 
 import numpy as np
 import pytest
-from fleet import SCENARIOS, run_fleet, run_info, start_fleet, wait_for
+from fleet import SCENARIOS, fleet_session, run_fleet, run_info, start_fleet, wait_for
 from mcap.reader import make_reader
 
 from proto import Command, DecodeError, VehicleState, decode
@@ -78,12 +78,10 @@ def _run_id(run):
 
 
 def test_garbage_on_cmd_and_path_keys_is_dropped_and_counted(tmp_path):
-    from shoal.transport import ZenohBus, ZenohOptions
-
     out = tmp_path / "run"
     proc = start_fleet(out, "--duration", "400", "--set", "network.path_rate=2.0")
     info = run_info(out)
-    bus = ZenohBus(ZenohOptions(connect=[info["endpoint"]]))
+    bus = fleet_session(info, [1, 2, 3])
     ticks = []
     bus.subscribe(f"shoal/{info['run_id']}/clock", lambda k, p: ticks.append(p))
     try:

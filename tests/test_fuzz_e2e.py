@@ -3,12 +3,11 @@
 import json
 
 import pytest
-from fleet import SCENARIOS, run_info, start_fleet, wait_for
+from fleet import SCENARIOS, fleet_session, run_info, start_fleet, wait_for
 
 from proto import FleetControl, Keys, encode
 from shoal.fuzz import clock_ticks, fleet_targets, fuzz
 from shoal.scenario import load
-from shoal.transport import ZenohBus, ZenohOptions
 
 pytestmark = pytest.mark.e2e
 
@@ -24,7 +23,7 @@ def test_live_fuzzing_of_every_key_is_counted_and_harmless(tmp_path):
         keys = Keys(info["run_id"])
         targets = fleet_targets(keys, [v["id"] for v in sc["vehicles"]],
                                 [int(t.get("id", i + 1)) for i, t in enumerate(sc["targets"])])
-        bus = ZenohBus(ZenohOptions(connect=[info["endpoint"]]))
+        bus = fleet_session(info, [v["id"] for v in sc["vehicles"]])
         ticks: list[int] = []
         bus.subscribe(keys.clock, clock_ticks(ticks))
         wait_for(lambda: len(ticks) > 20, "the fleet to be under way")
