@@ -14,23 +14,18 @@ import math
 import os
 import re
 import signal
-import subprocess
-import sys
-import threading
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import pytest
 from fleet import start_fleet, wait_for
+from mavproxy import INSTALL, MAVPROXY, start_mavproxy
 from mcap.reader import make_reader
 
 from proto import Clock, Keys, decode
 from shoal.transport import free_port
 
-INSTALL = ".venv/bin/pip install pymavlink pyserial && .venv/bin/pip install --no-deps MAVProxy"
-MAVPROXY = Path(sys.executable).parent / "mavproxy.py"
 pytestmark = [pytest.mark.e2e,
               pytest.mark.skipif(not MAVPROXY.exists(), reason=f"MAVProxy missing: {INSTALL}")]
 
@@ -97,15 +92,7 @@ def mav():
 def gcs_run(tmp_path_factory, mav):
     tmp = tmp_path_factory.mktemp("mavlink")
     gport, cport = free_port(), free_port()
-    mavproxy = subprocess.Popen(
-        [sys.executable, str(MAVPROXY), f"--master=udpin:127.0.0.1:{gport}",
-         f"--out=udpout:127.0.0.1:{cport}", "--daemon", "--non-interactive",
-         f"--state-basedir={tmp}", f"--logfile={tmp / 'mav.tlog'}"],
-        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        cwd=tmp, start_new_session=True)
-    lines: list[str] = []
-    threading.Thread(target=lambda: lines.extend(iter(mavproxy.stdout.readline, "")),
-                     daemon=True).start()
+    mavproxy, lines = start_mavproxy(tmp, gport, cport)
     out = tmp / "run"
     fleet = start_fleet(out, "--mavlink", f"udpout:127.0.0.1:{gport}", "--mode", "realtime",
                         "--duration", str(DURATION), "--seed", "1")

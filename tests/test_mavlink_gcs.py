@@ -16,9 +16,9 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import pytest
+from mavproxy import INSTALL, MAVPROXY, start_mavproxy
 
 import shoal.mavlink  # noqa: F401  (MAVLink 2 before pymavlink)
 from proto import FleetControl, Keys, TargetState, VehicleState, decode, encode
@@ -28,8 +28,6 @@ from shoal.transport import ZenohBus, ZenohOptions, free_port
 from pymavlink import mavutil  # isort: skip
 
 mav = mavutil.mavlink
-MAVPROXY = Path(sys.executable).parent / "mavproxy.py"
-INSTALL = "pip install pymavlink pyserial && pip install --no-deps MAVProxy"
 pytestmark = [pytest.mark.e2e,
               pytest.mark.skipif(not MAVPROXY.exists(), reason=f"MAVProxy missing: {INSTALL}")]
 
@@ -101,16 +99,7 @@ def test_mavproxy_sees_every_vehicle_and_pauses_the_fleet(tmp_path):
             tick += 1
             stop.wait(0.05)
 
-    mavproxy = subprocess.Popen(
-        [sys.executable, str(MAVPROXY), f"--master=udpin:127.0.0.1:{gport}",
-         f"--out=udpout:127.0.0.1:{cport}", "--daemon", "--non-interactive",
-         f"--state-basedir={tmp_path}", f"--logfile={tmp_path / 'mav.tlog'}"],
-        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        cwd=tmp_path, start_new_session=True)
-    lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(iter(mavproxy.stdout.readline, "")),
-                              daemon=True)
-    reader.start()
+    mavproxy, lines = start_mavproxy(tmp_path, gport, cport)
     bridge = subprocess.Popen(
         [sys.executable, "-m", "shoal", "bridge", "mavlink", "--out",
          f"udpout:127.0.0.1:{gport}", "--rate", "10", "--run", run,
