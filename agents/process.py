@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.controller import ControlOutput, Neighbour, Observation, TargetReport
+from agents.controller import ControlOutput, Neighbour, Observation, QPReport, TargetReport
 from agents.controllers import make_controller
 from proto import (
     Clock,
@@ -284,8 +284,6 @@ class Agent:
                 text=f"controller failed: {type(exc).__name__}: {exc}; safe stop"))
             out, ok = None, False
         if not ok:
-            from agents.controller import QPReport
-
             gamma = out.gamma if out is not None and math.isfinite(out.gamma) else 0.0
             out = ControlOutput(u=SAFE_STOP.copy(), gamma=gamma, gamma_dot=0.0,
                                 qp=QPReport("fallback", 0.0, fallback=True))

@@ -29,7 +29,7 @@ import numpy as np
 from proto import Clock, Command, Event, FleetControl, Obstacles, TargetState, VehicleState
 from shoal.node import Node, SeriesLog
 from simworld.dynamics import FleetModel, GaussMarkovGust
-from simworld.perception import detect_from_scenario, obstacles_from_scenario
+from simworld.perception import detect_from_scenario, obstacle_poses, obstacles_from_scenario
 from simworld.target import target_from_table
 
 STARTUP_TIMEOUT_S = 60.0
@@ -230,8 +230,6 @@ class World:
             diff = p[self._pair_i] - p[self._pair_j]
             self.min_sep = min(self.min_sep, float(np.sqrt((diff * diff).sum(axis=1).min())))
         if self.monitor is not None:
-            from simworld.perception import obstacle_poses
-
             self.monitor.check(t, self.x[:self.n, :3], obstacle_poses(self.obstacles, t))
 
     # --- main loop ---
