@@ -1,9 +1,11 @@
 """World safety check cost per physics step on road_3way_6 (6 vehicles, 3 lanes), with and
-without the broad phase. Run: .venv/bin/python benchmarks/bench_safety_monitor.py [RUN_DIR]
+without the broad phase; prints and writes benchmarks/results/safety_monitor.json.
+Run: .venv/bin/python -m benchmarks.bench_safety_monitor [RUN_DIR]
 (RUN_DIR: replay the true poses of a recorded run, else the scenario's straight-line drive)."""
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from pathlib import Path
@@ -42,9 +44,16 @@ def main() -> None:
     poses = poses_of(run_dir, scen, 400)
     fast, slow = SafetyMonitor(scen), SafetyMonitor(scen)
     slow._far = lambda kind, h_bound, c_bound: False  # every exact call
-    print(f"broad phase: {bench(fast, poses):.2f} ms/step "
+    fast_ms, slow_ms = bench(fast, poses), bench(slow, poses)
+    print(f"broad phase: {fast_ms:.2f} ms/step "
           f"(skipped {fast.skipped} of {fast.skipped + fast.exact_calls})")
-    print(f"exact only:  {bench(slow, poses):.2f} ms/step")
+    print(f"exact only:  {slow_ms:.2f} ms/step")
+    out = ROOT / "benchmarks" / "results" / "safety_monitor.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"steps": len(poses), "broad_phase_ms_per_step": fast_ms,
+                               "exact_only_ms_per_step": slow_ms, "skipped": fast.skipped,
+                               "exact_calls": fast.exact_calls}, indent=2))
+    print(f"written {out}")
 
 
 if __name__ == "__main__":
