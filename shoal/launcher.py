@@ -17,6 +17,7 @@ import json
 import os
 import secrets
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -130,6 +131,16 @@ class RunOptions:
     credentials: Path | None = None  # user:password file (default: generated per run)
 
 
+def wait_listening(port: int, child: Child, timeout: float = 30.0) -> None:
+    """Until 127.0.0.1:port accepts a TCP connection (or `child` exited, or the timeout)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and child.proc is not None and child.proc.poll() is None:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.02)
+
+
 def make_run_dir(name: str, out: Path | None) -> tuple[str, Path]:
     stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     run_id = f"{name}-{stamp}-{secrets.token_hex(2)}"
@@ -201,7 +212,7 @@ class Launcher:
         return c
 
     def plan(self) -> None:
-        port = free_port()
+        port = self.port = free_port()
         first, rest = self.zenoh_args(port)
         common = ["--run", self.run_id, "--scenario", str(self.scenario_file),
                   "--run-dir", str(self.run_dir)]
@@ -229,10 +240,6 @@ class Launcher:
             from shoal.commands.bridge import bridge_argv
 
             self.child("bridge", 0, [*bridge_argv(self.opts.mavlink), *common, *rest])
-        (self.run_dir / "run.json").write_text(json.dumps(
-            {"run_id": self.run_id, "endpoint": f"tcp/127.0.0.1:{port}",
-             "mode": "client" if self.opts.router else "peer",
-             "auth": self.creds is not None}, indent=1))
         self.watch_opts = ZenohOptions(
             mode="client" if self.opts.router else "peer",
             connect=[f"tcp/127.0.0.1:{port}", *self.opts.connect],
@@ -388,6 +395,14 @@ class Launcher:
             for c in self.children:
                 c.start()
             self.write_processes()
+            # open the launcher's own session once the first process listens: a session whose
+            # first connect is refused was seen to miss the clock for the whole run
+            wait_listening(self.port, self.by_role("router")[0] if self.opts.router
+                           else self.by_role("world")[0])
+            (self.run_dir / "run.json").write_text(json.dumps(  # for tools: once listening
+                {"run_id": self.run_id, "endpoint": f"tcp/127.0.0.1:{self.port}",
+                 "mode": "client" if self.opts.router else "peer",
+                 "auth": self.creds is not None}, indent=1))
             watcher = ZenohBus(self.watch_opts)
             watcher.watch_alive(Keys(self.run_id).alive_all, self.on_alive)
             self.watcher = watcher
