@@ -90,9 +90,11 @@ def test_garbage_on_cmd_and_path_keys_is_dropped_and_counted(tmp_path):
         for i in range(40):
             for key in ("vehicle/1/cmd", "vehicle/2/path"):
                 bus.publish(f"shoal/{info['run_id']}/{key}", garbage[i % len(garbage)])
+        # the session stays open until the run ends: closing it at once discarded messages
+        # still in its transmit queue
+        stdout, stderr = proc.communicate(timeout=300)
     finally:
         bus.close()
-    stdout, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 0, stderr
     import json
 

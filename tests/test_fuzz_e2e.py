@@ -33,8 +33,8 @@ def test_live_fuzzing_of_every_key_is_counted_and_harmless(tmp_path):
         wait_for(lambda: ticks[-1] > max(after + 50, 500), "the fleet to keep ticking",
                  timeout=120)
         bus.publish(keys.control, encode(FleetControl(action="stop", source="test")))
-        bus.close()
-        _, stderr = proc.communicate(timeout=120)
+        _, stderr = proc.communicate(timeout=120)  # the session stays open until the end:
+        bus.close()  # closing it at once can discard the queued stop
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -50,8 +50,8 @@ def test_wrong_credentials_and_foreign_keys_get_nothing_through(tmp_path):
         wait_for(lambda: seen.count(b"own-key") == 20, "agent-1's puts on its own key")
         agent1.close()
         watch.publish(f"{root}/control", encode(FleetControl(action="stop", source="test")))
-        watch.close()
-        _, stderr = proc.communicate(timeout=120)
+        _, stderr = proc.communicate(timeout=120)  # the session stays open until the end:
+        watch.close()  # closing it at once can discard the queued stop
     finally:
         if proc.poll() is None:
             proc.kill()
