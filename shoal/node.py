@@ -31,6 +31,16 @@ def add_node_arguments(parser: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(parser)
 
 
+# Streams the lockstep loop depends on use BLOCK congestion control; telemetry (diagnostics,
+# events) uses DROP, so that two processes flooding each other cannot block each other's puts.
+BLOCKING_CLASSES = frozenset({"clock", "state", "cmd", "path", "target", "obstacles",
+                              "priorities", "control"})
+
+
+def must_not_drop(key: str) -> bool:
+    return key_class(key) in BLOCKING_CLASSES
+
+
 class Counters:
     """Messages published, received and dropped as malformed, per key class. Malformed
     payloads are logged at most once per key per second."""
@@ -72,7 +82,7 @@ class Node:
         self.run_dir = Path(args.run_dir) if args.run_dir else None
         self.counters = Counters(self.name)
         self.stop = threading.Event()
-        self.bus = ZenohBus(options_from_args(args))
+        self.bus = ZenohBus(options_from_args(args), block=must_not_drop)
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, lambda *_: self.stop.set())
 
