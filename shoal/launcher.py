@@ -39,7 +39,8 @@ from shoal.transport import ZenohBus, ZenohOptions, free_port
 DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "default.toml"
 AGENT_EXIT_GRACE_S = 15.0
 STOP_GRACE_S = 20.0
-RESTART_UP_TIMEOUT_S = 20.0  # wall s the clock waits for a restarted process's token
+RESTART_UP_TIMEOUT_S = 15.0  # wall s the clock waits for a restarted process's token
+RESTART_UP_RETRIES = 2  # a restarted process not up by then is killed and started again
 
 
 class RunFailed(ShoalError):
@@ -79,9 +80,10 @@ class Child:
         """A new incarnation: own log (logs/<name>@<n>.log) and own stats/series files."""
         self.history.append(self.record())
         self.incarnation += 1
-        self.injected = self.frozen = False
         self.log = self.log.with_name(f"{self.name}@{self.incarnation}.log")
         self.start()
+        # only now: until self.proc is the new process, the old one's exit is an injected one
+        self.injected = self.frozen = False
 
     def last_error(self) -> str:
         try:
@@ -183,6 +185,7 @@ class Launcher:
         self.fault_lock = threading.Lock()
         self.watcher: ZenohBus | None = None
         self.waiting_up: dict[str, tuple[Child, float]] = {}  # alive key -> (child, deadline)
+        self.up_tries: dict[str, int] = {}  # alive key -> restarts of a process that never came up
         self.alive: set[str] = set()
         self.paused_by_us = False
         self.wake = threading.Event()
@@ -298,8 +301,10 @@ class Launcher:
             c.restart()
             entry.update(pid=c.proc.pid, incarnation=c.incarnation)
             self.write_processes()
-            self.waiting_up[Keys(self.run_id).alive(c.role, c.ident)] = (
-                c, time.monotonic() + RESTART_UP_TIMEOUT_S)
+            key = Keys(self.run_id).alive(c.role, c.ident)
+            self.alive.discard(key)  # the old token, routed through another peer, came late
+            self.waiting_up[key] = (c, time.monotonic() + RESTART_UP_TIMEOUT_S)  # (fault_lock)
+            self.up_tries[key] = 0
         elif action.what in ("stop", "cont"):
             entry["pid"] = c.proc.pid
             c.signal_group(signal.SIGSTOP if action.what == "stop" else signal.SIGCONT)
@@ -329,6 +334,20 @@ class Launcher:
                                        "process": c.name, "incarnation": c.incarnation})
             elif c.proc.poll() is not None:
                 return c
+            elif now > deadline and self.up_tries.get(key, 0) < RESTART_UP_RETRIES:
+                # never joined the fleet (seen: a restarted peer that received nothing for
+                # 20 s): start it once more, as a new incarnation
+                self.up_tries[key] = self.up_tries.get(key, 0) + 1
+                c.injected = True  # killed by the launcher on purpose (record: fault_killed)
+                c.signal_group(signal.SIGKILL)
+                c.proc.wait()
+                c.restart()
+                self.write_processes()
+                with self.fault_lock:
+                    self.waiting_up[key] = (c, time.monotonic() + RESTART_UP_TIMEOUT_S)
+                self.fault_log.append({"t": round(self.progress_t, 3), "action": "up_retry",
+                                       "process": c.name, "incarnation": c.incarnation,
+                                       "pid": c.proc.pid})
             elif now > deadline:
                 with self.fault_lock:
                     del self.waiting_up[key]
@@ -410,7 +429,9 @@ class Launcher:
             world = self.by_role("world")[0]
             last = [-1e9]
             while world.proc.poll() is None:
-                failure = self.failed_child(False) or self.service_faults(watcher)
+                with self.fault_lock:  # not while a fault (kill + restart) is half done
+                    failure = self.failed_child(False)
+                failure = failure or self.service_faults(watcher)
                 if failure:
                     break
                 self.show_progress(wall0, last)
