@@ -1,5 +1,16 @@
+import signal
 import sys
 
-from shoal.cli import main
+
+def _stopped_in_start_up(signum: int, frame: object) -> None:
+    # a fleet process asked to stop before its Node took over SIGTERM (shoal/node.py) has no
+    # state to save yet: it ends cleanly instead of dying of the signal (exit -15)
+    print(f"shoal: stopped by signal {signum} during start-up", file=sys.stderr, flush=True)
+    raise SystemExit(0)
+
+
+signal.signal(signal.SIGTERM, _stopped_in_start_up)
+
+from shoal.cli import main  # noqa: E402  (after the handler: the imports take seconds)
 
 sys.exit(main())

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 
 from shoal.errors import ShoalError
@@ -14,6 +15,12 @@ COMMANDS = (
     "run", "world", "agent", "supervisor", "recorder", "router", "bridge",
     "analyze", "simulate", "compare", "plot", "report", "faults", "recover",
 )
+
+LAUNCHERS = ("run", "faults")  # commands that start fleet processes
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -36,6 +43,8 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    if args.command in LAUNCHERS:  # SIGTERM stops a launcher like Ctrl-C: no orphans
+        signal.signal(signal.SIGTERM, _interrupt)
     try:
         return int(args.func(args) or 0)
     except ShoalError as exc:

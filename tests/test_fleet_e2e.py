@@ -175,7 +175,8 @@ def test_decode_error_is_what_garbage_raises():
         decode(b"\xff\x00junk")
 
 
-def test_ctrl_c_stops_every_process_and_keeps_the_recording(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_ctrl_c_stops_every_process_and_keeps_the_recording(tmp_path, sig):
     import json
 
     out = tmp_path / "run"
@@ -189,7 +190,7 @@ def test_ctrl_c_stops_every_process_and_keeps_the_recording(tmp_path):
     wait_for(lambda: len(ticks) > 20, "the run to be under way")
     bus.close()
     pids = [p["pid"] for p in json.loads((out / "processes.json").read_text())]
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(sig)
     _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130 and "interrupted" in stderr and "Traceback" not in stderr
     for pid in pids:  # no orphans

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from shoal import scenario as scenario_mod
@@ -35,7 +36,7 @@ def _run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     print(f"{'run':>4} {'seed':>5} {'exit':>4} {'viol':>5} {'clear_m':>8} {'restarts':>8} "
-          f"{'rejoin_s':>8} {'malformed':>9}", flush=True)
+          f"{'rejoin_s':>8} {'malformed':>9} {'coord_s':>7}", flush=True)
     for i in range(args.runs):
         seed = args.seed + i
         run_dir = out / f"run-{i:03d}"
@@ -47,15 +48,22 @@ def _run(args: argparse.Namespace) -> int:
             code = Launcher(opts).run()
         except ShoalError as exc:
             code, error = getattr(exc, "exit_code", 1), str(exc)
+        if code == 130:  # interrupted (Ctrl-C or SIGTERM): the campaign stops here
+            print(f"shoal faults: interrupted in run {i}; {out} holds the runs so far",
+                  file=sys.stderr)
+            return 130
         row = run_result(run_dir, code, error)
         row["deadlock"] = code == 0 and row["sim_time_s"] + 1e-6 < duration
         rows.append(row)
         rj = max(row["rejoin_time_s"]) if row["rejoin_time_s"] else float("nan")
         clr = row["min_clearance_m"] if row["min_clearance_m"] is not None else float("nan")
+        rec = row.get("coordination_recovery_s") or {}
+        coord = rec.get("stays_below_s") if rec.get("below_s") is not None else None
         print(f"{i:>4} {seed:>5} {code!s:>4} {row['violations']!s:>5} {clr:>8.3f} "
-              f"{row['restarts']:>8} {rj:>8.2f} {row['malformed_dropped']:>9}", flush=True)
+              f"{row['restarts']:>8} {rj:>8.2f} {row['malformed_dropped']:>9} "
+              f"{coord if coord is not None else float('nan'):>7.1f}", flush=True)
     result = fold(rows)
     (out / "campaign.json").write_text(json.dumps({**result, "per_run": rows}, indent=1))
-    print(" ".join(f"{k}={result[k]}" for k in CAMPAIGN_KEYS))
+    print(" ".join(f"{k}={result[k]}" for k in (*CAMPAIGN_KEYS, "coordination_recovery_s_max")))
     print(f"campaign: {out / 'campaign.json'}")
     return 0
