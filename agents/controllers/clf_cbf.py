@@ -5,7 +5,16 @@ keeps its body ellipse clear of every neighbour's ellipse (4.11)-(4.18) and of e
 of the scenario's [[lanes]] (4.19)-(4.22). Neighbour poses and commands (Assumption 5) come from
 obs.neighbours; each pose is dead-reckoned with its last command from the time it was sent to
 now. The barriers use the body axes grown by `margin` (m) so that the sampled-data loop keeps the
-true ellipses apart. Path variable: gamma_dot = v_d - k_e tanh(-e' grad p_d) (the (4.1) form of
+true ellipses apart.
+Stale information (docs/faults.md): a neighbour whose last PathInfo is older than `stale_after`
+(default: its on-time age, the PathInfo period or one control period, whichever is longer) is
+avoided at its last known position grown by its reachable set, a disc of radius
+a_j + s_j age (a_j its major semi-axis: it may have turned; s_j its speed limit, the largest
+|v| of its own input box plus the current), with a full, unshared decay (`stale_vehicle_rows`);
+if that QP has no solution, the vehicle stops.
+A neighbour never heard is last known at its scenario start at t = 0; a vehicle that has not
+heard every neighbour yet after t = 0 (a restarted agent) holds still.
+Path variable: gamma_dot = v_d - k_e tanh(-e' grad p_d) (the (4.1) form of
 the unstated g(e), digest 1.2). Past the end of its path the vehicle drives on straight (exit).
 Config keys: docs/safety.md.
 """
@@ -18,8 +27,9 @@ import numpy as np
 
 from agents.controller import ControlOutput, Neighbour, Observation, QPReport, param
 from agents.controllers import controller_params
-from shoal.control.cbf import clf_cbf_qp, clf_row, lane_rows, vehicle_rows
+from shoal.control.cbf import clf_cbf_qp, clf_row, lane_rows, stale_vehicle_rows, vehicle_rows
 from shoal.control.pf import offset_point
+from shoal.control.stale import reachable_disc
 from shoal.errors import ScenarioError
 from shoal.geometry.body import vehicle_body
 from shoal.geometry.lanes import lanes_from_scenario
@@ -66,13 +76,25 @@ class ClfCbfPathFollowing:
                 raise ScenarioError(f"{pk}.{name}", "must be >= 0")
         if not v_min <= 0 <= v_max:
             raise ScenarioError(f"{pk}.v_min", "the input box must contain v_f = 0")
-        self.bodies = {}
+        dt = 1.0 / float(scenario["run"]["control_rate"])
+        path_rate = float(scenario.get("network", {}).get("path_rate", 1.0))
+        self.stale_after = param(p, "stale_after", max(1.0 / path_rate, dt) + 1e-6, pk)
+        if not self.stale_after > 0:
+            raise ScenarioError(f"{pk}.stale_after", "must be positive")
+        current = float(np.hypot(*world.get("current", [0.0, 0.0])))
+        self.bodies, self.speed_limits, self.starts = {}, {}, {}
         for i, v in enumerate(scenario["vehicles"]):
             body = vehicle_body(v, scenario, f"vehicles[{i}]")
             if body.offset != 0:
                 raise ScenarioError(f"vehicles[{i}].params.body_offset",
                                     "clf_cbf centres the body ellipse at the pose (sec. 4.2): 0")
             self.bodies[v["id"]] = body.axes + self.margin
+            pj = controller_params(v, scenario)
+            self.speed_limits[v["id"]] = current + max(
+                abs(float(pj.get("v_min", world["v_min"]))),
+                abs(float(pj.get("v_max", world["v_max"]))))
+            self.starts[v["id"]] = Neighbour(v["id"], 0.0, 0.0, 0.0, 0.0,
+                                             np.asarray(v["start"], float), np.zeros(2))
         self.id = vehicle["id"]
         self.axes = self.bodies[self.id]
         table = vehicle.get("path", {})
@@ -87,16 +109,37 @@ class ClfCbfPathFollowing:
         p_d, grad = self.path.point(self.gamma), self.path.tangent(self.gamma)
         e = offset_point(pose, self.eps) - p_d  # inertial PF error (sec. 4.2)
         gamma_dot = self.v_d - self.k_e * np.tanh(-float(e @ grad))  # gamma_d + g(e)
-        neighbours = {j: (dead_reckon(nb, obs.t), self.bodies.get(j, self.axes))
-                      for j, nb in obs.neighbours.items() if j != self.id}
-        vrows = vehicle_rows(self.id, pose, self.axes, neighbours, self.beta_vehicle,
+        known = {**self.starts, **obs.neighbours}
+        known.pop(self.id, None)
+        unheard = sum(j not in obs.neighbours for j in known)
+        if obs.t > 0 and unheard:  # restarted: a neighbour's position is not known yet
+            return self._hold(e, unheard)
+        fresh, stale = {}, {}
+        for j, nb in known.items():
+            axes_j = self.bodies.get(j, self.axes)
+            age = obs.t - nb.t
+            if age <= self.stale_after:
+                fresh[j] = (dead_reckon(nb, obs.t), axes_j)
+                continue
+            v_j = self.speed_limits.get(j, float(self.u_max[0]))
+            stale[j] = (nb.pose, np.full(2, reachable_disc(axes_j, age, v_j)),
+                        np.full(2, reachable_disc(axes_j, age, v_j, obs.dt)))
+        vrows = vehicle_rows(self.id, pose, self.axes, fresh, self.beta_vehicle,
                              self.h_margin)  # (4.17)-(4.18), shared
+        vrows += stale_vehicle_rows(pose, self.axes, stale, self.beta_vehicle, obs.dt,
+                                    self.h_margin)
         lrows = lane_rows(pose, self.axes, self.lanes, self.beta_lane,
                           self.h_margin)  # (4.21)-(4.22)
         out = clf_cbf_qp(clf_row(e, pose, self.eps, grad, gamma_dot, self.alpha),  # (4.23)
                          vrows + lrows, self.q, self.u_min, self.u_max)
+        if out.status == "fallback" and stale:
+            # a stale neighbour's reach cannot be kept clear: stop, which keeps every shared
+            # row (u = 0 satisfies them while h >= h_margin) and the lanes; fleeing a guess
+            # of where the neighbour is, the least-violating command could meet it
+            out.u = np.clip(np.zeros(2), self.u_min, self.u_max)
         values = {"path_error": float(np.hypot(*e)),
-                  "goals_reached": float(self.gamma >= self.path.length), "mu": out.mu}
+                  "goals_reached": float(self.gamma >= self.path.length), "mu": out.mu,
+                  "neighbours_stale": float(len(stale))}
         if vrows:
             values["barrier_min_vehicle"] = min(r.h for r in vrows)
         if lrows:
@@ -110,3 +153,12 @@ class ClfCbfPathFollowing:
                                qp=qp)
         self.gamma += gamma_dot * obs.dt
         return result
+
+    def _hold(self, e: np.ndarray, unheard: int) -> ControlOutput:
+        """Stop (the documented safe command) while a neighbour's position is unknown."""
+        u = np.clip(np.zeros(2), self.u_min, self.u_max)
+        return ControlOutput(u=u, gamma=self.gamma, gamma_dot=0.0,
+                             values={"path_error": float(np.hypot(*e)), "mu": 0.0,
+                                     "neighbours_stale": float(unheard)},
+                             qp=QPReport(status="fallback", solve_us=0.0, active=[],
+                                         fallback=True))

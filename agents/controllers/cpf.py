@@ -11,8 +11,13 @@ Priorities: `obs.priorities` (from the supervisor) if any, else the desired prio
 scenario (vehicle key `priority`, default: the vehicle id; larger = higher). With scenario
 `priorities = false` no gating: the ungated QPs (4.26), (4.29) with every neighbour.
 
+Stale information (docs/faults.md): a neighbour heard longer than `stale_after` ago (default
+its on-time age: the PathInfo period or one control period, whichever is longer) is taken at its
+last known position grown by its reach, sqrt(2) u_max age (plus the current), closing in at
+that speed: the one-sided row (4.27r) with u_hat_j = 0, du_j = sqrt(2) u_max, D_s + reach.
+
 Config ([controller] or the vehicle's params): v_d, p1, alpha1, beta1, p2, alpha2, beta2,
-theta_max, active_tol, reciprocal; [cpf] safety_distance (D_s, shared by the fleet);
+theta_max, active_tol, reciprocal, stale_after; [cpf] safety_distance (D_s, shared by the fleet);
 world.u_max bounds u.
 """
 
@@ -33,6 +38,7 @@ from shoal.control.cpf import (
     higher_priority,
     safe_pf_command,
 )
+from shoal.control.stale import reach_radius
 from shoal.errors import ScenarioError
 from shoal.geometry.paths import Path, path_from_table
 
@@ -87,6 +93,12 @@ class CooperativePathFollowing:
                 self.paths[int(v["id"])] = path_from_table(v["path"], f"vehicles[{i}].path")
         self.path = self.paths[self.id]
         self.desired = desired_priorities(scenario)
+        dt = 1.0 / float(scenario["run"]["control_rate"])
+        path_rate = float(scenario.get("network", {}).get("path_rate", 1.0))
+        self.stale_after = self._positive(p, "stale_after", max(1.0 / path_rate, dt) + 1e-6, pk)
+        # integrator: each axis saturates at u_max (p_dot = sat(u)), plus the current
+        self.speed_limit = float(np.sqrt(2.0) * self.gains.u_max
+                                 + np.hypot(*scenario.get("world", {}).get("current", [0, 0])))
         self.gated = bool(scenario.get("priorities", True))
         self.gamma = float(vehicle.get("gamma0", 0.0))
         self.overtaken: int | None = None  # neighbour this vehicle overtakes while trapped
@@ -105,6 +117,7 @@ class CooperativePathFollowing:
         gamma = n.gamma + n.gamma_dot * age
         u = np.asarray(n.u, float)[:2]
         x = np.asarray(n.pose, float)[:2] + u * age
+        stale = age > self.stale_after
         if n.id in self.paths:
             x_d, grad = self.paths[n.id].point(gamma), self.paths[n.id].tangent(gamma)
         elif all(k in n.extra for k in ("xd", "yd", "tx", "ty")):
@@ -115,9 +128,16 @@ class CooperativePathFollowing:
         # (4.30r)/(4.27r): j's rate and command may have changed by up to a age since the
         # message (the fleet shares [controller], so j's bounds are ours); no bound: thesis rows
         a, a_u = self.gains.accel_max, self.gains.u_accel_max
-        return NeighbourEstimate(n.id, x, u, gamma, float(n.gamma_dot), x_d, grad,
-                                 theta_change=a * age if np.isfinite(a) else 0.0,
-                                 u_change=a_u * age if np.isfinite(a_u) else 0.0), gamma
+        est = NeighbourEstimate(n.id, x, u, gamma, float(n.gamma_dot), x_d, grad,
+                                theta_change=a * age if np.isfinite(a) else 0.0,
+                                u_change=a_u * age if np.isfinite(a_u) else 0.0)
+        if stale:
+            # heard too long ago (docs/faults.md): anywhere within its reach of its last
+            # position, moving toward us at its top speed; one-sided (it may not hear us)
+            est.x, est.u = np.asarray(n.pose, float)[:2], np.zeros(2)
+            est.u_change = self.speed_limit
+            est.extra_distance = reach_radius(age, self.speed_limit)
+        return est, gamma
 
     def _update_overtake(self, outer: CpfSolution, priorities: dict[int, int],
                          x_d: np.ndarray, obs: Observation,
@@ -168,7 +188,10 @@ class CooperativePathFollowing:
             if j not in kept or est is None:
                 continue
             # j also implements the barrier toward i unless it has the higher known priority
-            est.mutual = not self.gated or self.id not in priorities or j not in priorities
+            # (or has not been heard lately: then it may not hear us either)
+            est.mutual = (not self.gated or self.id not in priorities
+                          or j not in priorities) and est.extra_distance == 0.0 \
+                and obs.t - obs.neighbours[j].t <= self.stale_after
             outer_nb.append(est)
             inner_nb.append(est)
         outer = cooperative_rate(self.gamma, x_d, grad, outer_nb, self.gains,

@@ -22,7 +22,9 @@ barrier rows as applied.
 Fallback (QP infeasible or failed): the least-violating command inside the input box,
   u_fb = argmax_u min_i (a_i . u + b_i)   (a small always-feasible QP, `least_violating`),
 which brakes and turns so that the worst barrier decreases as slowly as possible (or grows);
-if even that fails, stop: u = clip([0, 0]). The result says status "fallback".
+lane and obstacle rows stay hard constraints there when they can (only the vehicle rows, built
+on neighbour estimates, are relaxed); if even that fails, stop: u = clip([0, 0]). The result
+says status "fallback".
 """
 
 from __future__ import annotations
@@ -97,6 +99,30 @@ def vehicle_rows(own_id: int, pose: np.ndarray, axes: np.ndarray,
     return rows
 
 
+def stale_vehicle_rows(pose: np.ndarray, axes: np.ndarray,
+                       neighbours: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]],
+                       beta: float, dt: float, h_margin: float = 0.0) -> list[BarrierRow]:
+    """Rows toward neighbours heard too long ago (docs/faults.md "Stale information"),
+    j -> (last pose_j, axes_j now, axes_j one step later): axes grown by j's reachable set.
+
+    A stale neighbour may not see this vehicle either, so nothing of the decay is left to it
+    (full beta, no split), and its grown ellipse keeps growing while it is silent: the row takes
+    that growth as the time derivative of h over the next step,
+        dh/dx_i . u_i + (h(axes_next) - h(axes_j)) / dt + beta (h - h_margin) >= 0.
+    """
+    t_i = np.array([np.cos(pose[2]), np.sin(pose[2])])
+    rows = []
+    for jid, (pose_j, axes_j, axes_next) in neighbours.items():
+        # h_ji (4.11) measures this vehicle's boundary against j's grown set, so a set that
+        # has grown over the whole vehicle reads h < 0 (h_ij would read h > 0 there)
+        pb = pair_barrier(pose_j, axes_j, pose, axes)
+        h_next = pair_barrier(pose_j, axes_next, pose, axes).h
+        rows.append(BarrierRow(np.array([pb.dh_dpj @ t_i, pb.dh_dphij]),
+                               beta * (pb.h - h_margin) + (h_next - pb.h) / dt, pb.h, jid,
+                               "vehicle"))
+    return rows
+
+
 def lane_rows(pose: np.ndarray, axes: np.ndarray, lanes: dict[int, SplineCurve],
               beta: float, h_margin: float = 0.0) -> list[BarrierRow]:
     """(4.21)-(4.22): hs_ik dot + beta (hs_ik - h_margin) >= 0."""
@@ -119,15 +145,28 @@ def _active(rows: list[BarrierRow], u: np.ndarray) -> list[int]:
 
 def least_violating(rows: list[BarrierRow], u_min: np.ndarray, u_max: np.ndarray) -> np.ndarray:
     """Fallback: argmax_u min_i (a_i u + b_i) in the box, x = [v_f, omega, t]:
-    min -t + 1e-6 ||u||^2 + 1e-6 t^2  s.t.  t - a_i u <= b_i,  u_min <= u <= u_max."""
-    A, b = _stack(rows)
+    min -t + 1e-6 ||u||^2 + 1e-6 t^2  s.t.  t - a_i u <= b_i,  u_min <= u <= u_max.
+    Rows of static, exactly known sets (lanes, obstacles) stay hard (-a_i u <= b_i) while only
+    the vehicle rows, which rest on neighbour estimates, are maximised, so that fleeing an
+    estimate never pushes the vehicle over a lane; if that is infeasible, every row is soft."""
     stop = np.clip(np.zeros(2), u_min, u_max)
     if not rows:
         return stop
-    G = np.hstack([-A, np.ones((len(rows), 1))])
-    res = solve_qp(np.diag([1e-6, 1e-6, 1e-6]), np.array([0.0, 0.0, -1.0]), G=G, h_u=b,
-                   x_l=np.r_[u_min, -np.inf], x_u=np.r_[u_max, np.inf])
-    return np.clip(res.x[:2], u_min, u_max) if res.x is not None else stop
+    soft = [r for r in rows if r.kind == "vehicle"]
+    hard = [r for r in rows if r.kind != "vehicle"]
+    for soft_rows, hard_rows in ([(soft, hard)] if soft and hard else []) + [(rows, [])]:
+        A, b = _stack(soft_rows)
+        G = np.hstack([-A, np.ones((len(soft_rows), 1))])
+        h_u = b
+        if hard_rows:
+            A_h, b_h = _stack(hard_rows)
+            G = np.vstack([G, np.hstack([-A_h, np.zeros((len(hard_rows), 1))])])
+            h_u = np.r_[b, b_h]
+        res = solve_qp(np.diag([1e-6, 1e-6, 1e-6]), np.array([0.0, 0.0, -1.0]), G=G, h_u=h_u,
+                       x_l=np.r_[u_min, -np.inf], x_u=np.r_[u_max, np.inf])
+        if res.x is not None:
+            return np.clip(res.x[:2], u_min, u_max)
+    return stop
 
 
 def safety_filter(u_pf: np.ndarray, rows: list[BarrierRow], u_min: np.ndarray,

@@ -108,6 +108,7 @@ class NeighbourEstimate:
     consensus: bool = True  # j is in the consensus sum (4.28) (False: barrier only)
     theta_change: float = 0.0  # bound on |theta_j(now) - theta_hat_j|, m/s (robust row 4.30r)
     u_change: float = 0.0  # per-axis bound on |u_j(now) - u_hat_j|, m/s (robust row 4.27r)
+    extra_distance: float = 0.0  # m added to D_s in (4.27): j's reach while stale (stale.py)
 
 
 @dataclass
@@ -277,7 +278,7 @@ def safe_pf_command(x: np.ndarray, x_d: np.ndarray, grad: np.ndarray, theta: flo
         else:
             # (4.27r): worst case of j's command change since its message
             rhs = float(nrm @ n.u) + float(np.abs(nrm).sum()) * n.u_change \
-                - gains.beta1 * (d - gains.safety_distance)
+                - gains.beta1 * (d - gains.safety_distance - n.extra_distance)
         rows.append([nrm[0], nrm[1], 0.0])
         lo.append(rhs)
         hi.append(np.inf)

@@ -3,8 +3,8 @@
 A barrier that uses a neighbour's last reported position must hold for wherever the neighbour
 may be now. Since its message of age `age` s, a neighbour with speed at most `v_max` (m/s) can
 have moved at most v_max * age: avoiding the disc of that radius around its last known position
-is guaranteed safe. These pure functions give the inflated distance / ellipse axes; the
-controllers use them in place of the nominal ones.
+is guaranteed safe. These pure functions give the grown distance / disc; the controllers use
+them in place of the nominal ones for a neighbour heard too long ago.
 """
 
 from __future__ import annotations
@@ -27,10 +27,9 @@ def inflated_distance(d_safe: float, age: float, v_max: float, horizon: float = 
     return d_safe + reach_radius(age, v_max, horizon)
 
 
-def inflated_axes(axes: np.ndarray | tuple[float, float], age: float, v_max: float,
-                  horizon: float = 0.0) -> np.ndarray:
-    """Ellipse semi-axes scaled so the grown ellipse contains the ellipse E plus the reachable
-    disc of radius r: E contains the disc of radius b = min(axes), so with s = 1 + r / b,
-    sE = E + (s - 1)E contains E + disc(r) (a per-axis a + r does not, near the tips)."""
-    a = np.asarray(axes, float)
-    return a * (1.0 + reach_radius(age, v_max, horizon) / float(a.min()))
+def reachable_disc(axes: np.ndarray | tuple[float, float], age: float, v_max: float,
+                   horizon: float = 0.0) -> float:
+    """Radius of the disc, centred at the last known position, that holds the body ellipse of
+    semi-axes `axes` wherever it went since: the body may also have turned, so it lies within
+    max(axes) of its centre, which lies within the reachable radius of the last position."""
+    return float(np.max(axes)) + reach_radius(age, v_max, horizon)

@@ -1,0 +1,119 @@
+"""Barriers with stale neighbour information (docs/faults.md "Stale information"): the rows of
+clf_cbf and cpf toward a neighbour heard too long ago, and the lane-keeping fallback."""
+
+from pathlib import Path
+
+import numpy as np
+
+from agents.controller import Neighbour, Observation
+from agents.controllers import make_controller
+from shoal import scenario as sc
+from shoal.control.cbf import BarrierRow, least_violating, stale_vehicle_rows
+from shoal.control.cpf import CpfGains, NeighbourEstimate, safe_pf_command
+from simworld.safety import SafetyMonitor
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+AXES = np.array([2.1, 1.3])
+
+
+def _unicycle(x, u, dt, substeps=4):
+    for _ in range(substeps):
+        x = x + dt / substeps * np.array([u[0] * np.cos(x[2]), u[0] * np.sin(x[2]), u[1]])
+    return x
+
+
+def test_a_vehicle_swallowed_by_a_grown_disc_reads_a_negative_barrier():
+    pose = np.array([0.0, 0.0, 0.0])
+    near = {2: (np.array([1.0, 0.0, 0.0]), np.full(2, 8.0), np.full(2, 8.2))}
+    far = {2: (np.array([30.0, 0.0, 0.0]), np.full(2, 8.0), np.full(2, 8.2))}
+    assert stale_vehicle_rows(pose, AXES, near, 1.0, 0.02)[0].h < 0
+    assert stale_vehicle_rows(pose, AXES, far, 1.0, 0.02)[0].h > 0
+
+
+def test_the_row_asks_more_when_the_disc_grows_than_when_it_stands_still():
+    pose = np.array([0.0, 0.0, 0.0])
+    still = {2: (np.array([12.0, 0.0, 0.0]), np.full(2, 5.0), np.full(2, 5.0))}
+    growing = {2: (np.array([12.0, 0.0, 0.0]), np.full(2, 5.0), np.full(2, 5.2))}
+    r_still = stale_vehicle_rows(pose, AXES, still, 1.0, 0.02)[0]
+    r_grow = stale_vehicle_rows(pose, AXES, growing, 1.0, 0.02)[0]
+    assert np.allclose(r_still.a, r_grow.a) and r_grow.b < r_still.b
+    assert r_still.a[0] < 0  # driving toward the disc lowers h
+
+
+def test_the_fallback_keeps_a_lane_row_when_only_the_vehicle_row_is_hopeless():
+    # the vehicle row can only be helped by driving forward fast, which the lane forbids
+    vehicle = BarrierRow(np.array([1.0, 0.0]), -50.0, -3.0, 2, "vehicle")
+    lane = BarrierRow(np.array([-1.0, 0.0]), 0.5, 0.1, 1, "lane")
+    u = least_violating([vehicle, lane], np.array([-1.0, -1.0]), np.array([10.0, 1.0]))
+    assert lane.a @ u + lane.b >= -1e-6  # the lane row holds
+    assert u[0] > 0.4  # and the vehicle row is helped as far as the lane allows
+
+
+def _road_run(stale_after: float | None, silent: tuple[float, float],
+              both: bool = False) -> dict:
+    """road_3way's two vehicles in-process; vehicle 1 hears nothing from vehicle 2 during
+    `silent` (t0, t1) (and vehicle 2 nothing from 1 if `both`); returns the monitor summary."""
+    scen = sc.load(SCENARIOS / "road_3way.toml")
+    if stale_after is not None:
+        scen["controller"]["stale_after"] = stale_after
+    vs = scen["vehicles"]
+    ctrls = [make_controller(v, scen, f"vehicles[{i}]") for i, v in enumerate(vs)]
+    monitor = SafetyMonitor(scen)
+    dt = 1.0 / scen["run"]["control_rate"]
+    xs = [np.array(v["start"], float) for v in vs]
+    us = [np.zeros(2) for _ in vs]
+    last = [Neighbour(v["id"], 0.0, 0.0, 0.0, 0.0, xs[i], us[i]) for i, v in enumerate(vs)]
+    stale_seen = 0
+    for k in range(int(scen["run"]["duration"] / dt)):
+        t = k * dt
+        outs = []
+        for i, c in enumerate(ctrls):
+            j = 1 - i
+            nbs = {vs[j]["id"]: last[j]}
+            outs.append(c.step(Observation(t=t, dt=dt, tick=k, pose=xs[i], vel=us[i],
+                                           neighbours=nbs)))
+        stale_seen += int(outs[0].values.get("neighbours_stale", 0))
+        us = [o.u for o in outs]
+        for i, v in enumerate(vs):  # PathInfo of this tick, usable from the next one
+            if not ((i == 1 or both) and silent[0] <= t < silent[1]):
+                last[i] = Neighbour(v["id"], t, t + dt, 0.0, 0.0, xs[i], us[i])
+        xs = [_unicycle(x, u, dt) for x, u in zip(xs, us, strict=True)]
+        monitor.check(t + dt, np.array(xs))
+    return {**monitor.summary(), "stale_steps": stale_seen,
+            "through": all(c.gamma > 0.9 * c.path.length for c in ctrls)}
+
+
+SILENCES = [(2.0, 6.0), (3.0, 7.0), (5.0, 9.0)]  # s: both vehicles silent through the junction
+
+
+def test_vehicles_silent_to_each_other_at_the_junction_do_not_collide():
+    runs = [_road_run(None, w, both=True) for w in SILENCES]
+    assert all(s["stale_steps"] > 0 for s in runs)  # the stale rows were used
+    assert [s["violations"] for s in runs] == [0] * len(SILENCES)
+    assert all(s["min_clearance_m"] > 0 and s["through"] for s in runs)
+
+
+def test_dead_reckoning_alone_through_the_same_silences_collides():
+    """What the stale rows prevent: the nominal rows on dead-reckoned poses (stale_after huge)."""
+    runs = [_road_run(1e9, w, both=True) for w in SILENCES]
+    assert sum(s["violations"] > 0 for s in runs) >= 1
+
+
+def test_a_neighbour_silent_to_one_vehicle_only_is_avoided_too():
+    s = _road_run(None, (3.0, 7.0))
+    assert s["stale_steps"] > 0 and s["violations"] == 0 and s["through"]
+
+
+def test_stale_cpf_neighbour_gets_a_one_sided_row_with_its_reach():
+    gains = CpfGains(safety_distance=1.0, u_max=1.0)
+    x, x_d, grad = np.array([0.0, 0.0]), np.array([0.0, 0.0]), np.array([1.0, 0.0])
+    fresh = NeighbourEstimate(2, np.array([3.6, 0.0]), np.zeros(2), 0.0, 0.0,
+                              np.array([3.6, 0.0]), np.array([-1.0, 0.0]), mutual=True)
+    stale = NeighbourEstimate(2, np.array([3.6, 0.0]), np.zeros(2), 0.0, 0.0,
+                              np.array([3.6, 0.0]), np.array([-1.0, 0.0]),
+                              u_change=np.sqrt(2.0), extra_distance=np.sqrt(2.0) * 1.5)
+    u_fresh = safe_pf_command(x, x_d, grad, 1.0, [fresh], gains).value
+    u_stale = safe_pf_command(x, x_d, grad, 1.0, [stale], gains).value
+    # 0.48 m outside D_s + reach, closing in at sqrt(2) m/s: the row n.u >= sqrt(2) - beta1 *
+    # 0.48 makes the vehicle back away at >= 0.45 m/s; fresh and mutual, it need not move
+    assert u_fresh[0] > -1e-6 and u_stale[0] < -0.45
