@@ -96,6 +96,8 @@ class Agent:
         with self.lock:
             self.path_heard[msg.id] = max(msg.t, self.path_heard.get(msg.id, -1.0))
             self.heard.notify_all()
+            if msg.extra.get("resync", 0.0) > 0.5:
+                return  # a restarted neighbour still waiting for its gamma: nothing to use yet
             t_rx = self.link(f"vehicle{msg.id}->vehicle{self.vid}").deliver(
                 msg.t, self.pose[:2], np.asarray(msg.pose[:2]))
             if t_rx is not None:  # sent during tick k: usable from tick k+1 on, never racing k,
@@ -245,7 +247,8 @@ class Agent:
             if self.resync_pending and not self.resync(obs):
                 # coordinated, restarted, no neighbour heard yet: hold still (safe stop)
                 gamma = float(self.controller.gamma)
-                out = ControlOutput(u=SAFE_STOP.copy(), gamma=gamma, gamma_dot=0.0)
+                out = ControlOutput(u=SAFE_STOP.copy(), gamma=gamma, gamma_dot=0.0,
+                                    path_extra={"resync": 1.0})
             else:
                 out = self.safe_step(obs)
             self.emit(msg, out)
