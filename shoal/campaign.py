@@ -105,4 +105,18 @@ def fold(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "rejoin_time_s_max": max(rejoins) if rejoins else None,
         "deadlocks": sum(1 for r in rows if r.get("deadlock")),
         "malformed_dropped": int(sum(values("malformed_dropped"))),
+        "coordination_recovery_s_max": _worst_recovery(rows),
     }
+
+
+def _worst_recovery(rows: list[dict[str, Any]]) -> float | None:
+    """Max over runs of coordination_recovery_s.stays_below_s (None: no coordinated runs);
+    a run whose error never came back below the threshold counts as its whole remainder."""
+    worst = None
+    for r in rows:
+        rec = r.get("coordination_recovery_s")
+        if not rec:
+            continue
+        val = rec["stays_below_s"] if rec["below_s"] is not None else r.get("sim_time_s", 0.0)
+        worst = val if worst is None else max(worst, val)
+    return worst
