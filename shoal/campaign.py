@@ -60,10 +60,15 @@ def run_result(run_dir: Path, exit_code: int | None, error: str = "") -> dict[st
     return row
 
 
+SETTLE_WINDOW_S = 30.0  # sim s the coordination error must stay below the threshold
+
+
 def coordination_recovery(run_dir: Path, t_restart: float,
                           threshold: float = 4.0) -> dict[str, float | None] | None:
     """Sim s from an agent restart until the coordination error max_i,j |gamma_i - gamma_j|
-    is first below `threshold` (`below_s`) and until it stays below to the end
+    is first below `threshold` (`below_s`), until it is below and stays so for
+    SETTLE_WINDOW_S or to the end (`settled_s`: the recovery; bursty loss alone can lift the
+    error above the threshold later in a long run), and until it stays below to the end
     (`stays_below_s`, 0 if never above); None if the agents left no gamma series."""
     import tomllib
 
@@ -83,11 +88,24 @@ def coordination_recovery(run_dir: Path, t_restart: float,
         return None
     g = np.column_stack([np.asarray(s["gamma"], float)[np.isin(tk, common)]
                          for s, tk in zip(series, ticks, strict=True)])
-    err = g.max(axis=1) - g.min(axis=1)
+    return recovery_times(common, g.max(axis=1) - g.min(axis=1), t_restart, threshold)
+
+
+def recovery_times(t: np.ndarray, err: np.ndarray, t_restart: float,
+                   threshold: float = 4.0) -> dict[str, float | None]:
+    """below_s, settled_s, stays_below_s (see coordination_recovery) of an error series err(t),
+    t >= t_restart ascending."""
     bad = np.nonzero(err >= threshold)[0]
     good = np.nonzero(err < threshold)[0]
-    return {"below_s": float(common[good[0]] - t_restart) if len(good) else None,
-            "stays_below_s": 0.0 if not len(bad) else float(common[bad[-1]] - t_restart)}
+    settled = None
+    for k in good:
+        later_bad = bad[bad > k]
+        if not len(later_bad) or t[later_bad[0]] - t[k] >= SETTLE_WINDOW_S:
+            settled = float(t[k] - t_restart)
+            break
+    return {"below_s": float(t[good[0]] - t_restart) if len(good) else None,
+            "settled_s": settled,
+            "stays_below_s": 0.0 if not len(bad) else float(t[bad[-1]] - t_restart)}
 
 
 def fold(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -110,13 +128,13 @@ def fold(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _worst_recovery(rows: list[dict[str, Any]]) -> float | None:
-    """Max over runs of coordination_recovery_s.stays_below_s (None: no coordinated runs);
-    a run whose error never came back below the threshold counts as its whole remainder."""
+    """Max over runs of coordination_recovery_s.settled_s (None: no coordinated runs); a run
+    whose error never settled below the threshold counts as its whole duration."""
     worst = None
     for r in rows:
         rec = r.get("coordination_recovery_s")
         if not rec:
             continue
-        val = rec["stays_below_s"] if rec["below_s"] is not None else r.get("sim_time_s", 0.0)
+        val = rec["settled_s"] if rec.get("settled_s") is not None else r.get("sim_time_s", 0.0)
         worst = val if worst is None else max(worst, val)
     return worst

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from shoal.control.stale import inflated_distance, reach_radius, reachable_disc
+from shoal.control.stale import inflated_distance, reach_radius, reachable_disc, reachable_ellipse
 
 
 def test_fresh_message_keeps_the_nominal_distance():
@@ -35,3 +35,27 @@ def test_every_body_point_the_neighbour_can_reach_is_inside_the_disc():
 def test_bad_input_is_an_error():
     with pytest.raises(ValueError):
         reach_radius(float("nan"), 1.0)
+
+
+@pytest.mark.parametrize("age", [0.02, 0.1, 0.3, 1.0])
+def test_every_pose_the_neighbour_can_reach_is_inside_the_grown_ellipse(age):
+    axes, v_max, omega_max = np.array([2.1, 1.3]), 6.0, 2.0
+    grown = reachable_ellipse(axes, age, v_max, omega_max)
+    rng = np.random.default_rng(2)
+    n = 40000  # brute force: any move within the reach, any turn within omega_max age
+    th = rng.uniform(0, 2 * np.pi, n)
+    turn = rng.uniform(-1, 1, n) * omega_max * age
+    move = np.sqrt(rng.uniform(0, 1, n)) * v_max * age
+    ang = rng.uniform(0, 2 * np.pi, n)
+    body = np.c_[axes[0] * np.cos(th), axes[1] * np.sin(th)]
+    pts = np.c_[np.cos(turn) * body[:, 0] - np.sin(turn) * body[:, 1],
+                np.sin(turn) * body[:, 0] + np.cos(turn) * body[:, 1]]
+    pts += move[:, None] * np.c_[np.cos(ang), np.sin(ang)]
+    inside = (pts[:, 0] / grown[0]) ** 2 + (pts[:, 1] / grown[1]) ** 2
+    assert inside.max() <= 1.0 + 1e-12
+    assert grown.min() <= axes.max() + v_max * age + 1e-12  # never wider than the disc
+
+
+def test_a_short_silence_grows_the_ellipse_less_than_the_any_heading_disc():
+    grown = reachable_ellipse([2.1, 1.3], 0.04, 6.0, 2.0)
+    assert grown[1] < reachable_disc([2.1, 1.3], 0.04, 6.0)  # narrower sideways

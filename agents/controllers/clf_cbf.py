@@ -8,10 +8,10 @@ now. The barriers use the body axes grown by `margin` (m) so that the sampled-da
 true ellipses apart.
 Stale information (docs/faults.md): a neighbour whose last PathInfo is older than `stale_after`
 (default: its on-time age, the PathInfo period or one control period, whichever is longer) is
-avoided at its last known position grown by its reachable set, a disc of radius
-a_j + s_j age (a_j its major semi-axis: it may have turned; s_j its speed limit, the largest
-|v| of its own input box plus the current), with a full, unshared decay (`stale_vehicle_rows`);
-if that QP has no solution, the vehicle stops.
+avoided at its last known pose grown by its reachable set (`reachable_ellipse`: moved at most
+s_j age, s_j the largest |v| of its own input box plus the current, turned at most
+omega_max_j age), with a full, unshared decay (`stale_vehicle_rows`); if that QP has no
+solution, the vehicle stops (unless it is over a lane margin, where stopping would stay).
 A neighbour never heard is last known at its scenario start at t = 0; a vehicle that has not
 heard every neighbour yet after t = 0 (a restarted agent) holds still.
 Path variable: gamma_dot = v_d - k_e tanh(-e' grad p_d) (the (4.1) form of
@@ -29,7 +29,7 @@ from agents.controller import ControlOutput, Neighbour, Observation, QPReport, p
 from agents.controllers import controller_params
 from shoal.control.cbf import clf_cbf_qp, clf_row, lane_rows, stale_vehicle_rows, vehicle_rows
 from shoal.control.pf import offset_point
-from shoal.control.stale import reachable_disc
+from shoal.control.stale import reachable_ellipse
 from shoal.errors import ScenarioError
 from shoal.geometry.body import vehicle_body
 from shoal.geometry.lanes import lanes_from_scenario
@@ -90,9 +90,10 @@ class ClfCbfPathFollowing:
                                     "clf_cbf centres the body ellipse at the pose (sec. 4.2): 0")
             self.bodies[v["id"]] = body.axes + self.margin
             pj = controller_params(v, scenario)
-            self.speed_limits[v["id"]] = current + max(
+            self.speed_limits[v["id"]] = (current + max(
                 abs(float(pj.get("v_min", world["v_min"]))),
-                abs(float(pj.get("v_max", world["v_max"]))))
+                abs(float(pj.get("v_max", world["v_max"])))),
+                abs(float(pj.get("omega_max", world["omega_max"]))))
             self.starts[v["id"]] = Neighbour(v["id"], 0.0, 0.0, 0.0, 0.0,
                                              np.asarray(v["start"], float), np.zeros(2))
         self.id = vehicle["id"]
@@ -121,9 +122,9 @@ class ClfCbfPathFollowing:
             if age <= self.stale_after:
                 fresh[j] = (dead_reckon(nb, obs.t), axes_j)
                 continue
-            v_j = self.speed_limits.get(j, float(self.u_max[0]))
-            stale[j] = (nb.pose, np.full(2, reachable_disc(axes_j, age, v_j)),
-                        np.full(2, reachable_disc(axes_j, age, v_j, obs.dt)))
+            v_j, w_j = self.speed_limits.get(j, (float(self.u_max[0]), float(self.u_max[1])))
+            stale[j] = (nb.pose, reachable_ellipse(axes_j, age, v_j, w_j),
+                        reachable_ellipse(axes_j, age, v_j, w_j, obs.dt))
         vrows = vehicle_rows(self.id, pose, self.axes, fresh, self.beta_vehicle,
                              self.h_margin)  # (4.17)-(4.18), shared
         vrows += stale_vehicle_rows(pose, self.axes, stale, self.beta_vehicle, obs.dt,
@@ -132,10 +133,11 @@ class ClfCbfPathFollowing:
                           self.h_margin)  # (4.21)-(4.22)
         out = clf_cbf_qp(clf_row(e, pose, self.eps, grad, gamma_dot, self.alpha),  # (4.23)
                          vrows + lrows, self.q, self.u_min, self.u_max)
-        if out.status == "fallback" and stale:
+        if out.status == "fallback" and stale and all(r.b >= 0 for r in lrows):
             # a stale neighbour's reach cannot be kept clear: stop, which keeps every shared
             # row (u = 0 satisfies them while h >= h_margin) and the lanes; fleeing a guess
-            # of where the neighbour is, the least-violating command could meet it
+            # of where the neighbour is, the least-violating command could meet it. (Over a
+            # lane margin, stopping would stay there: the fallback's lane-keeping command.)
             out.u = np.clip(np.zeros(2), self.u_min, self.u_max)
         values = {"path_error": float(np.hypot(*e)),
                   "goals_reached": float(self.gamma >= self.path.length), "mu": out.mu,

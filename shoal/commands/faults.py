@@ -58,7 +58,7 @@ def _run(args: argparse.Namespace) -> int:
         rj = max(row["rejoin_time_s"]) if row["rejoin_time_s"] else float("nan")
         clr = row["min_clearance_m"] if row["min_clearance_m"] is not None else float("nan")
         rec = row.get("coordination_recovery_s") or {}
-        coord = rec.get("stays_below_s") if rec.get("below_s") is not None else None
+        coord = rec.get("settled_s")
         print(f"{i:>4} {seed:>5} {code!s:>4} {row['violations']!s:>5} {clr:>8.3f} "
               f"{row['restarts']:>8} {rj:>8.2f} {row['malformed_dropped']:>9} "
               f"{coord if coord is not None else float('nan'):>7.1f}", flush=True)

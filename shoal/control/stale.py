@@ -27,6 +27,27 @@ def inflated_distance(d_safe: float, age: float, v_max: float, horizon: float = 
     return d_safe + reach_radius(age, v_max, horizon)
 
 
+def reachable_ellipse(axes: np.ndarray | tuple[float, float], age: float, v_max: float,
+                      omega_max: float, horizon: float = 0.0) -> np.ndarray:
+    """Semi-axes of an ellipse, centred at the last known position with the last known heading,
+    that holds the body ellipse E (semi-axes a >= b) wherever it went since: moved by at most
+    r = v_max (age + horizon), turned by at most delta = omega_max (age + horizon).
+
+    Support functions (ours, no library offers this bound): E turned by theta has support
+    h_E(psi - theta), and |dh_E/dpsi| <= L = (a^2 - b^2) / (2 b), so every turned copy plus the
+    disc of radius r lies in E + disc(r + L delta), which the scaled ellipse
+    (1 + (r + L delta) / b) E contains. When that is wider than the disc of radius a + r (which
+    holds any heading) the disc's axes are returned instead."""
+    ax = np.asarray(axes, float)
+    a, b = float(ax.max()), float(ax.min())
+    r = reach_radius(age, v_max, horizon)
+    delta = reach_radius(age, omega_max, horizon)
+    grow = r + (a * a - b * b) / (2.0 * b) * delta
+    scaled = ax * (1.0 + grow / b)
+    disc = reachable_disc(ax, age, v_max, horizon)
+    return np.full(2, disc) if scaled.min() >= disc else scaled
+
+
 def reachable_disc(axes: np.ndarray | tuple[float, float], age: float, v_max: float,
                    horizon: float = 0.0) -> float:
     """Radius of the disc, centred at the last known position, that holds the body ellipse of
