@@ -320,8 +320,9 @@ class Launcher:
         self.paused_by_us = action == "pause"
 
     def service_faults(self, watcher: ZenohBus) -> Child | None:
-        """Resume the clock once every restarted process is alive again (or, if its token
-        was not seen within RESTART_UP_TIMEOUT_S while it runs, anyway: logged `up_timeout`).
+        """Resume the clock once every restarted process is alive again. One whose token was
+        not seen within RESTART_UP_TIMEOUT_S is started again (`up_retry`, at most
+        RESTART_UP_RETRIES times), then the clock resumes anyway (`up_timeout`).
         Returns a restarted child that died before coming up."""
         now = time.monotonic()
         with self.fault_lock:
