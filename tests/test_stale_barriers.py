@@ -10,6 +10,7 @@ from agents.controllers import make_controller
 from shoal import scenario as sc
 from shoal.control.cbf import BarrierRow, least_violating, stale_vehicle_rows
 from shoal.control.cpf import CpfGains, NeighbourEstimate, safe_pf_command
+from shoal.control.stale import reachable_ellipse
 from simworld.safety import SafetyMonitor
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
@@ -22,22 +23,22 @@ def _unicycle(x, u, dt, substeps=4):
     return x
 
 
-def test_a_vehicle_swallowed_by_a_grown_disc_reads_a_negative_barrier():
+def test_a_vehicle_swallowed_by_a_grown_set_reads_a_negative_barrier():
     pose = np.array([0.0, 0.0, 0.0])
-    near = {2: (np.array([1.0, 0.0, 0.0]), np.full(2, 8.0), np.full(2, 8.2))}
-    far = {2: (np.array([30.0, 0.0, 0.0]), np.full(2, 8.0), np.full(2, 8.2))}
-    assert stale_vehicle_rows(pose, AXES, near, 1.0, 0.02)[0].h < 0
-    assert stale_vehicle_rows(pose, AXES, far, 1.0, 0.02)[0].h > 0
+    near = {2: (np.array([1.0, 0.0, 0.0]), np.full(2, 8.0))}
+    far = {2: (np.array([30.0, 0.0, 0.0]), np.full(2, 8.0))}
+    assert stale_vehicle_rows(pose, AXES, near, 1.0)[0].h < 0
+    assert stale_vehicle_rows(pose, AXES, far, 1.0)[0].h > 0
 
 
-def test_the_row_asks_more_when_the_disc_grows_than_when_it_stands_still():
+def test_a_longer_silence_asks_more_of_the_vehicle():
     pose = np.array([0.0, 0.0, 0.0])
-    still = {2: (np.array([12.0, 0.0, 0.0]), np.full(2, 5.0), np.full(2, 5.0))}
-    growing = {2: (np.array([12.0, 0.0, 0.0]), np.full(2, 5.0), np.full(2, 5.2))}
-    r_still = stale_vehicle_rows(pose, AXES, still, 1.0, 0.02)[0]
-    r_grow = stale_vehicle_rows(pose, AXES, growing, 1.0, 0.02)[0]
-    assert np.allclose(r_still.a, r_grow.a) and r_grow.b < r_still.b
-    assert r_still.a[0] < 0  # driving toward the disc lowers h
+    short = stale_vehicle_rows(pose, AXES, {2: (np.array([12.0, 0.0, 0.0]),
+                                                reachable_ellipse(AXES, 0.05, 6.0, 3.0))}, 1.0)
+    long = stale_vehicle_rows(pose, AXES, {2: (np.array([12.0, 0.0, 0.0]),
+                                               reachable_ellipse(AXES, 0.5, 6.0, 3.0))}, 1.0)
+    assert long[0].h < short[0].h and long[0].b < short[0].b
+    assert short[0].a[0] < 0  # driving toward the neighbour lowers h
 
 
 def test_the_fallback_keeps_a_lane_row_when_only_the_vehicle_row_is_hopeless():

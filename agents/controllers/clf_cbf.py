@@ -10,7 +10,8 @@ Stale information (docs/faults.md): a neighbour whose last PathInfo is older tha
 (default: its on-time age, the PathInfo period or one control period, whichever is longer) is
 avoided at its last known pose grown by its reachable set (`reachable_ellipse`: moved at most
 s_j age, s_j the largest |v| of its own input box plus the current, turned at most
-omega_max_j age), with a full, unshared decay (`stale_vehicle_rows`); if that QP has no
+omega_max_j age, up to the next step), with a full, unshared decay (`stale_vehicle_rows`); if
+that QP has no
 solution, the vehicle stops (unless it is over a lane margin, where stopping would stay).
 A neighbour never heard is last known at its scenario start at t = 0; a vehicle that has not
 heard every neighbour yet after t = 0 (a restarted agent) holds still.
@@ -123,12 +124,10 @@ class ClfCbfPathFollowing:
                 fresh[j] = (dead_reckon(nb, obs.t), axes_j)
                 continue
             v_j, w_j = self.speed_limits.get(j, (float(self.u_max[0]), float(self.u_max[1])))
-            stale[j] = (nb.pose, reachable_ellipse(axes_j, age, v_j, w_j),
-                        reachable_ellipse(axes_j, age, v_j, w_j, obs.dt))
+            stale[j] = (nb.pose, reachable_ellipse(axes_j, age, v_j, w_j, horizon=obs.dt))
         vrows = vehicle_rows(self.id, pose, self.axes, fresh, self.beta_vehicle,
                              self.h_margin)  # (4.17)-(4.18), shared
-        vrows += stale_vehicle_rows(pose, self.axes, stale, self.beta_vehicle, obs.dt,
-                                    self.h_margin)
+        vrows += stale_vehicle_rows(pose, self.axes, stale, self.beta_vehicle, self.h_margin)
         lrows = lane_rows(pose, self.axes, self.lanes, self.beta_lane,
                           self.h_margin)  # (4.21)-(4.22)
         out = clf_cbf_qp(clf_row(e, pose, self.eps, grad, gamma_dot, self.alpha),  # (4.23)

@@ -100,26 +100,24 @@ def vehicle_rows(own_id: int, pose: np.ndarray, axes: np.ndarray,
 
 
 def stale_vehicle_rows(pose: np.ndarray, axes: np.ndarray,
-                       neighbours: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]],
-                       beta: float, dt: float, h_margin: float = 0.0) -> list[BarrierRow]:
+                       neighbours: dict[int, tuple[np.ndarray, np.ndarray]],
+                       beta: float, h_margin: float = 0.0) -> list[BarrierRow]:
     """Rows toward neighbours heard too long ago (docs/faults.md "Stale information"),
-    j -> (last pose_j, axes_j now, axes_j one step later): axes grown by j's reachable set.
+    j -> (last pose_j, axes_j grown by everything j can reach until the next step).
 
     A stale neighbour may not see this vehicle either, so nothing of the decay is left to it
-    (full beta, no split), and its grown ellipse keeps growing while it is silent: the row takes
-    that growth as the time derivative of h over the next step,
-        dh/dx_i . u_i + (h(axes_next) - h(axes_j)) / dt + beta (h - h_margin) >= 0.
+    (full beta, no split): dh/dx_i . u_i + beta (h - h_margin) >= 0 toward a set that holds j
+    over the whole step. (Adding the set's growth as dh/dt makes the row infeasible even far
+    away: the grown ellipse's relative growth rate, not its distance, sets that term.)
     """
     t_i = np.array([np.cos(pose[2]), np.sin(pose[2])])
     rows = []
-    for jid, (pose_j, axes_j, axes_next) in neighbours.items():
+    for jid, (pose_j, axes_j) in neighbours.items():
         # h_ji (4.11) measures this vehicle's boundary against j's grown set, so a set that
         # has grown over the whole vehicle reads h < 0 (h_ij would read h > 0 there)
         pb = pair_barrier(pose_j, axes_j, pose, axes)
-        h_next = pair_barrier(pose_j, axes_next, pose, axes).h
         rows.append(BarrierRow(np.array([pb.dh_dpj @ t_i, pb.dh_dphij]),
-                               beta * (pb.h - h_margin) + (h_next - pb.h) / dt, pb.h, jid,
-                               "vehicle"))
+                               beta * (pb.h - h_margin), pb.h, jid, "vehicle"))
     return rows
 
 
