@@ -10,9 +10,9 @@ Stale information (docs/faults.md): a neighbour whose last PathInfo is older tha
 (default: its on-time age, the PathInfo period or one control period, whichever is longer) is
 avoided at its last known pose grown by its reachable set (`reachable_ellipse`: moved at most
 s_j age, s_j the largest |v| of its own input box plus the current, turned at most
-omega_max_j age, up to the next step), with a full, unshared decay (`stale_vehicle_rows`); if
-that QP has no
-solution, the vehicle stops (unless it is over a lane margin, where stopping would stay).
+omega_max_j age, up to the next step), with a full, unshared decay (`stale_vehicle_rows`);
+if that QP has no solution, the vehicle stops (unless it is over a lane margin, where stopping
+would stay).
 A neighbour never heard is last known at its scenario start at t = 0; a vehicle that has not
 heard every neighbour yet after t = 0 (a restarted agent) holds still.
 Path variable: gamma_dot = v_d - k_e tanh(-e' grad p_d) (the (4.1) form of
