@@ -19,9 +19,9 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def main() -> int:
     sys.path.insert(0, str(ROOT / "tests"))
-    from fleet import run_info, start_fleet, wait_for
+    from fleet import run_info, start_fleet, stop_fleet, wait_for
 
-    from proto import FleetControl, Keys, encode
+    from proto import Keys
     from shoal.fuzz import clock_ticks, fleet_targets, fuzz
     from shoal.scenario import load
     from shoal.transport import ZenohBus, ZenohOptions
@@ -57,9 +57,7 @@ def main() -> int:
             after = ticks[-1]
             wait_for(lambda: ticks[-1] > after + 50, "the fleet to keep ticking", timeout=600)
             drain_s = time.perf_counter() - t0
-            bus.publish(keys.control, encode(FleetControl(action="stop", source="bench")))
-            bus.close()
-            proc.communicate(timeout=300)
+            stop_fleet(bus, info["run_id"], proc, source="bench", timeout=300)
         finally:
             if proc.poll() is None:
                 proc.kill()

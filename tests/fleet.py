@@ -85,3 +85,18 @@ def fleet_session(info: dict[str, Any], vehicle_ids: list[int], timeout: float =
     need = {"world/0", "supervisor/0"} | {f"agent/{v}" for v in vehicle_ids}
     wait_for(lambda: need <= seen, f"liveliness of {sorted(need)}", timeout)
     return bus
+
+
+def stop_fleet(bus: Any, run_id: str, proc: subprocess.Popen, source: str = "test",
+               timeout: float = 120) -> str:
+    """Ask a running fleet to stop (FleetControl on the run's control key), wait for `shoal run`
+    to end, then close `bus`; returns its stderr. The session stays open until the end:
+    closing it right after the put can discard the queued stop."""
+    from proto import FleetControl, Keys, encode
+
+    bus.publish(Keys(run_id).control, encode(FleetControl(action="stop", source=source)))
+    try:
+        _, stderr = proc.communicate(timeout=timeout)
+    finally:
+        bus.close()
+    return stderr or ""

@@ -3,9 +3,9 @@
 import json
 
 import pytest
-from fleet import SCENARIOS, fleet_session, run_info, start_fleet, wait_for
+from fleet import SCENARIOS, fleet_session, run_info, start_fleet, stop_fleet, wait_for
 
-from proto import FleetControl, Keys, encode
+from proto import Keys
 from shoal.fuzz import clock_ticks, fleet_targets, fuzz
 from shoal.scenario import load
 
@@ -32,9 +32,7 @@ def test_live_fuzzing_of_every_key_is_counted_and_harmless(tmp_path):
         # past the convergence of the default scenario (its own test: steady error < 0.2)
         wait_for(lambda: ticks[-1] > max(after + 50, 500), "the fleet to keep ticking",
                  timeout=120)
-        bus.publish(keys.control, encode(FleetControl(action="stop", source="test")))
-        _, stderr = proc.communicate(timeout=120)  # the session stays open until the end:
-        bus.close()  # closing it at once can discard the queued stop
+        stderr = stop_fleet(bus, info["run_id"], proc)
     finally:
         if proc.poll() is None:
             proc.kill()

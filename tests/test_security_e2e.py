@@ -5,9 +5,8 @@ import os
 import stat
 
 import pytest
-from fleet import run_info, start_fleet, wait_for
+from fleet import run_info, start_fleet, stop_fleet, wait_for
 
-from proto import FleetControl, encode
 from shoal.transport import ZenohBus, ZenohOptions
 
 pytestmark = pytest.mark.e2e
@@ -49,9 +48,7 @@ def test_wrong_credentials_and_foreign_keys_get_nothing_through(tmp_path):
             agent1.publish(f"{root}/vehicle/1/cmd", b"own-key")
         wait_for(lambda: seen.count(b"own-key") == 20, "agent-1's puts on its own key")
         agent1.close()
-        watch.publish(f"{root}/control", encode(FleetControl(action="stop", source="test")))
-        _, stderr = proc.communicate(timeout=120)  # the session stays open until the end:
-        watch.close()  # closing it at once can discard the queued stop
+        stderr = stop_fleet(watch, info["run_id"], proc)
     finally:
         if proc.poll() is None:
             proc.kill()
