@@ -190,7 +190,7 @@ class CooperativePathFollowing:
             # j also implements the barrier toward i unless it has the higher known priority
             # (or has not been heard lately: then it may not hear us either)
             est.mutual = (not self.gated or self.id not in priorities
-                          or j not in priorities) and est.extra_distance == 0.0 \
+                          or j not in priorities) \
                 and obs.t - obs.neighbours[j].t <= self.stale_after
             outer_nb.append(est)
             inner_nb.append(est)
