@@ -1,0 +1,210 @@
+"""CBF safety filter (4.5) and CLF-CBF path-following QP (4.23) for unicycles u = [v_f, omega].
+
+Every barrier becomes one row `a . u + b >= 0` (a `BarrierRow`), built once per family:
+  obstacle (4.3)-(4.5):  a = (R(phi) Delta_eps)' grad h_i(p_eps),  b = beta h_i(p_eps)
+  vehicle  (4.17)-(4.18): a = [dh/dp_i . t_i, dh/dphi_i],  b = beta h / 2, with h the pair's
+                          common barrier h_lo,hi (each vehicle takes half, `vehicle_rows`)
+  lane     (4.21)-(4.22): a = [dhs_ik/dp_i . t_i, dhs_ik/dphi_i],  b = beta hs_ik
+(t = [cos phi, sin phi]).
+Sampled data: the rows hold in continuous time, but the command is held for a control period,
+so h can dip a little below the level the row protects. Every b above uses h - h_margin
+instead of h (the set {h >= h_margin}), so the held command keeps the barrier itself >= 0.
+
+Safety-filter QP (4.5), x = u:
+  min ||u - u_pf||^2   s.t.  -a_i . u <= b_i  (rows in the given order),  u_min <= u <= u_max
+  If u_pf already satisfies every row, the QP is skipped: status "bypass", u = u_pf.
+CLF-CBF QP (4.23), x = [v_f, omega, mu]:
+  min ||u||^2 + q mu^2  s.t.  row 0: [e' R Delta_eps, -1] x <= -alpha V + e' grad p_d gamma_dot
+                              rows 1..: -[a_i, 0] x <= b_i,   u_min <= u <= u_max, mu free
+The input box is inside the QP (not a saturation after it), so a solved command satisfies the
+barrier rows as applied.
+
+Fallback (QP infeasible or failed): the least-violating command inside the input box,
+  u_fb = argmax_u min_i (a_i . u + b_i)   (a small always-feasible QP, `least_violating`),
+which brakes and turns so that the worst barrier decreases as slowly as possible (or grows);
+lane and obstacle rows stay hard constraints there when they can (only the vehicle rows, built
+on neighbour estimates, are relaxed); if even that fails, stop: u = clip([0, 0]). The result
+says status "fallback".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .ellipse import Ellipse, pair_barrier
+from .lanes import SplineCurve, lane_barrier
+from .pf import delta_eps, offset_point, rot
+from .qp import solve_qp
+
+ACTIVE_TOL = 1e-6  # a row with a.u + b below this is reported active
+
+
+@dataclass(frozen=True)
+class BarrierRow:
+    a: np.ndarray  # coefficients of [v_f, omega]
+    b: float
+    h: float  # barrier value
+    id: int
+    kind: str  # "obstacle" | "vehicle" | "lane"
+
+
+@dataclass
+class QPOutcome:
+    u: np.ndarray
+    status: str  # "bypass" | "solved" | "fallback"
+    solve_us: float
+    qp_status: str  # the solver's status ("" for a bypass)
+    active: list[int] = field(default_factory=list)  # indices of active rows
+    mu: float = 0.0  # CLF relaxation (4.23)
+
+
+def obstacle_rows(pose: np.ndarray, eps: np.ndarray, obstacles: dict[int, Ellipse],
+                  beta: float, h_margin: float = 0.0) -> list[BarrierRow]:
+    """(4.3)-(4.5): grad h_i(p_eps)' R(phi) Delta_eps u + beta (h_i(p_eps) - h_margin) >= 0."""
+    p_eps = offset_point(pose, eps)
+    m = rot(pose[2]) @ delta_eps(eps)
+    rows = []
+    for oid, e in obstacles.items():
+        h = e.barrier(p_eps)
+        rows.append(BarrierRow(m.T @ e.gradient(p_eps), beta * (h - h_margin), h, oid,
+                               "obstacle"))
+    return rows
+
+
+def vehicle_rows(own_id: int, pose: np.ndarray, axes: np.ndarray,
+                 neighbours: dict[int, tuple[np.ndarray, np.ndarray]],
+                 beta: float, h_margin: float = 0.0) -> list[BarrierRow]:
+    """(4.17)-(4.18) shared between the pair, for neighbours j -> (pose_j, axes_j).
+
+    Both vehicles of a pair use the same barrier, h = h_lo,hi (4.11) with lo < hi by id, and
+    each takes half of the decay budget: dh/dx_i . u_i + beta (h - h_margin) / 2 >= 0. The two
+    rows add up to (4.18) whatever the other vehicle does now, so no vehicle relies on a stale
+    neighbour command (the decentralized split of Wang, Ames and Egerstedt 2017), and u_i = 0
+    satisfies every row while h >= h_margin.
+    """
+    t_i = np.array([np.cos(pose[2]), np.sin(pose[2])])
+    rows = []
+    for jid, (pose_j, axes_j) in neighbours.items():
+        if own_id < jid:
+            pb = pair_barrier(pose, axes, pose_j, axes_j)
+            dp, dphi = pb.dh_dpi, pb.dh_dphii
+        else:
+            pb = pair_barrier(pose_j, axes_j, pose, axes)
+            dp, dphi = pb.dh_dpj, pb.dh_dphij
+        rows.append(BarrierRow(np.array([dp @ t_i, dphi]), 0.5 * beta * (pb.h - h_margin), pb.h,
+                               jid,
+                               "vehicle"))
+    return rows
+
+
+def stale_vehicle_rows(pose: np.ndarray, axes: np.ndarray,
+                       neighbours: dict[int, tuple[np.ndarray, np.ndarray]],
+                       beta: float, h_margin: float = 0.0) -> list[BarrierRow]:
+    """Rows toward neighbours heard too long ago (docs/faults.md "Stale information"),
+    j -> (last pose_j, axes_j grown by everything j can reach until the next step).
+
+    A stale neighbour may not see this vehicle either, so nothing of the decay is left to it
+    (full beta, no split): dh/dx_i . u_i + beta (h - h_margin) >= 0 toward a set that holds j
+    over the whole step. (Adding the set's growth as dh/dt makes the row infeasible even far
+    away: the grown ellipse's relative growth rate, not its distance, sets that term.)
+    """
+    t_i = np.array([np.cos(pose[2]), np.sin(pose[2])])
+    rows = []
+    for jid, (pose_j, axes_j) in neighbours.items():
+        # h_ji (4.11) measures this vehicle's boundary against j's grown set, so a set that
+        # has grown over the whole vehicle reads h < 0 (h_ij would read h > 0 there)
+        pb = pair_barrier(pose_j, axes_j, pose, axes)
+        rows.append(BarrierRow(np.array([pb.dh_dpj @ t_i, pb.dh_dphij]),
+                               beta * (pb.h - h_margin), pb.h, jid, "vehicle"))
+    return rows
+
+
+def lane_rows(pose: np.ndarray, axes: np.ndarray, lanes: dict[int, SplineCurve],
+              beta: float, h_margin: float = 0.0) -> list[BarrierRow]:
+    """(4.21)-(4.22): hs_ik dot + beta (hs_ik - h_margin) >= 0."""
+    rows = []
+    for lid, curve in lanes.items():
+        lb = lane_barrier(curve, pose, axes)
+        rows.append(BarrierRow(lb.row(pose[2]), beta * (lb.h - h_margin), lb.h, lid, "lane"))
+    return rows
+
+
+def _stack(rows: list[BarrierRow]) -> tuple[np.ndarray, np.ndarray]:
+    if not rows:
+        return np.zeros((0, 2)), np.zeros(0)
+    return np.array([r.a for r in rows]), np.array([r.b for r in rows])
+
+
+def _active(rows: list[BarrierRow], u: np.ndarray) -> list[int]:
+    return [k for k, r in enumerate(rows) if float(r.a @ u[:2] + r.b) <= ACTIVE_TOL]
+
+
+def least_violating(rows: list[BarrierRow], u_min: np.ndarray, u_max: np.ndarray) -> np.ndarray:
+    """Fallback: argmax_u min_i (a_i u + b_i) in the box, x = [v_f, omega, t]:
+    min -t + 1e-6 ||u||^2 + 1e-6 t^2  s.t.  t - a_i u <= b_i,  u_min <= u <= u_max.
+    Rows of static, exactly known sets (lanes, obstacles) stay hard (-a_i u <= b_i) while only
+    the vehicle rows, which rest on neighbour estimates, are maximised, so that fleeing an
+    estimate never pushes the vehicle over a lane; if that is infeasible, every row is soft."""
+    stop = np.clip(np.zeros(2), u_min, u_max)
+    if not rows:
+        return stop
+    soft = [r for r in rows if r.kind == "vehicle"]
+    hard = [r for r in rows if r.kind != "vehicle"]
+    for soft_rows, hard_rows in ([(soft, hard)] if soft and hard else []) + [(rows, [])]:
+        A, b = _stack(soft_rows)
+        G = np.hstack([-A, np.ones((len(soft_rows), 1))])
+        h_u = b
+        if hard_rows:
+            A_h, b_h = _stack(hard_rows)
+            G = np.vstack([G, np.hstack([-A_h, np.zeros((len(hard_rows), 1))])])
+            h_u = np.r_[b, b_h]
+        res = solve_qp(np.diag([1e-6, 1e-6, 1e-6]), np.array([0.0, 0.0, -1.0]), G=G, h_u=h_u,
+                       x_l=np.r_[u_min, -np.inf], x_u=np.r_[u_max, np.inf])
+        if res.x is not None:
+            return np.clip(res.x[:2], u_min, u_max)
+    return stop
+
+
+def safety_filter(u_pf: np.ndarray, rows: list[BarrierRow], u_min: np.ndarray,
+                  u_max: np.ndarray) -> QPOutcome:
+    """(4.5): the command closest to u_pf that satisfies every barrier row."""
+    u_pf = np.clip(np.asarray(u_pf, float), u_min, u_max)
+    A, b = _stack(rows)
+    if np.all(A @ u_pf + b >= 0):
+        return QPOutcome(u_pf, "bypass", 0.0, "")
+    res = solve_qp(2 * np.eye(2), -2 * u_pf, G=-A, h_u=b, x_l=u_min, x_u=u_max)
+    if res.x is None:
+        return _fallback(rows, u_min, u_max, res.solve_us, res.status)
+    u = np.clip(res.x, u_min, u_max)
+    return QPOutcome(u, "solved", res.solve_us, res.status, _active(rows, u))
+
+
+def clf_row(e: np.ndarray, pose: np.ndarray, eps: np.ndarray, grad_pd: np.ndarray,
+            gamma_dot: float, alpha: float) -> tuple[np.ndarray, float]:
+    """CLF (4.6)-(4.7) with inertial e = p_eps - p_d: V dot = e' R Delta_eps u - e' grad p_d
+    gamma_dot <= -alpha V + mu, as (a, rhs) with a . u - mu <= rhs."""
+    V = 0.5 * float(e @ e)
+    a = e @ rot(pose[2]) @ delta_eps(eps)
+    return a, -alpha * V + float(e @ grad_pd) * gamma_dot
+
+
+def clf_cbf_qp(clf: tuple[np.ndarray, float], rows: list[BarrierRow], q: float,
+               u_min: np.ndarray, u_max: np.ndarray) -> QPOutcome:
+    """(4.23) with x = [v_f, omega, mu]; row order: CLF, then `rows`."""
+    A, b = _stack(rows)
+    G = np.vstack([np.r_[clf[0], -1.0], np.hstack([-A, np.zeros((len(rows), 1))])])
+    h_u = np.r_[clf[1], b]
+    res = solve_qp(np.diag([2.0, 2.0, 2.0 * q]), np.zeros(3), G=G, h_u=h_u,
+                   x_l=np.r_[u_min, -np.inf], x_u=np.r_[u_max, np.inf])
+    if res.x is None:
+        return _fallback(rows, u_min, u_max, res.solve_us, res.status)
+    u = np.clip(res.x[:2], u_min, u_max)
+    return QPOutcome(u, "solved", res.solve_us, res.status, _active(rows, u), float(res.x[2]))
+
+
+def _fallback(rows: list[BarrierRow], u_min: np.ndarray, u_max: np.ndarray, solve_us: float,
+              qp_status: str) -> QPOutcome:
+    u = least_violating(rows, u_min, u_max)
+    return QPOutcome(u, "fallback", solve_us, qp_status, _active(rows, u))

@@ -1,0 +1,59 @@
+"""Cooperative MPF path-variable dynamics (3.4)-(3.5), (3.20)-(3.23), thesis sec. 3.2.3.
+
+gamma_dot_i = v_d + v_r_i + g_e_i + g_omega_i. Pure functions; neighbour estimates are predicted
+between messages with gamma_hat_j = gamma_j + v_d (t - t_sent_j).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+
+import numpy as np
+
+from .mpf import skew
+from .pf import rot
+
+
+def error_correction(e: np.ndarray, psi: float, psi_t: float, grad_t: np.ndarray,
+                     k_e: float) -> float:
+    """g_e = -k_e sat(eta_e), eta_e = -e^T R^T R_t grad p_d^t(gamma) (3.20); sat = tanh."""
+    eta_e = -float(e @ (rot(psi).T @ rot(psi_t) @ grad_t))
+    return -k_e * float(np.tanh(eta_e))
+
+
+def rotation_correction(p_d_t: np.ndarray, grad_t: np.ndarray, omega_t: float) -> float:
+    """g_omega = -(grad p_d^t^T S(omega_t) p_d^t) / |grad p_d^t|^2 (3.22)."""
+    return -float(grad_t @ skew(omega_t) @ p_d_t) / float(grad_t @ grad_t)
+
+
+def predicted_gamma(gamma_j: float, t_sent: float, t: float, v_d: float) -> float:
+    """gamma_hat_j^i = gamma_j + v_d (t - t_sent): neighbour estimate between messages."""
+    return gamma_j + v_d * (t - t_sent)
+
+
+def consensus(gamma_i: float, gamma_hats: Iterable[float], k_c: float) -> float:
+    """v_r_i = -k_c sum_{j in N_i} (gamma_i - gamma_hat_j^i) (3.23)."""
+    return -k_c * sum(gamma_i - g for g in gamma_hats)
+
+
+def neighbour_set(me: int, topology: str | list[list[int]], present: Iterable[int]) -> set[int]:
+    """N_i: every other vehicle heard from ("all"), or the ends of undirected edges with `me`."""
+    present = set(present) - {me}
+    if topology == "all":
+        return present
+    out = {b for a, b in topology if a == me} | {a for a, b in topology if b == me}
+    return out & present
+
+
+def path_variable_rate(v_d: float, v_r: float, g_e: float, g_omega: float) -> float:
+    """gamma_dot = v_d + vartheta, vartheta = v_r + g_e + g_omega (3.4)-(3.5)."""
+    return v_d + v_r + g_e + g_omega
+
+
+def consensus_from_messages(me: int, gamma_i: float, t: float,
+                            messages: Mapping[int, tuple[float, float]],
+                            topology: str | list[list[int]], k_c: float, v_d: float) -> float:
+    """(3.23) from the latest message (gamma_j, t_sent_j) of each neighbour id."""
+    hats = [predicted_gamma(g, ts, t, v_d)
+            for j, (g, ts) in messages.items() if j in neighbour_set(me, topology, messages)]
+    return consensus(gamma_i, hats, k_c)

@@ -1,0 +1,166 @@
+"""CLF-CBF safe path following of a B-spline path (thesis sec. 4.2, QP 4.23).
+
+Vehicle i follows its `path` (kind = "bspline") with the CLF (4.6)-(4.7) relaxed by mu, and
+keeps its body ellipse clear of every neighbour's ellipse (4.11)-(4.18) and of every lane limit
+of the scenario's [[lanes]] (4.19)-(4.22). Neighbour poses and commands (Assumption 5) come from
+obs.neighbours; each pose is dead-reckoned with its last command from the time it was sent to
+now. The barriers use the body axes grown by `margin` (m) so that the sampled-data loop keeps the
+true ellipses apart.
+Stale information (docs/faults.md): a neighbour whose last PathInfo is older than `stale_after`
+(default: its on-time age, the PathInfo period or one control period, whichever is longer) is
+avoided at its last known pose grown by its reachable set (`reachable_ellipse`: moved at most
+s_j age, s_j the largest |v| of its own input box plus the current, turned at most
+omega_max_j age, up to the next step), with a full, unshared decay (`stale_vehicle_rows`);
+if that QP has no solution, the vehicle stops (unless it is over a lane margin, where stopping
+would stay).
+A neighbour never heard is last known at its scenario start at t = 0; a vehicle that has not
+heard every neighbour yet after t = 0 (a restarted agent) holds still.
+Path variable: gamma_dot = v_d - k_e tanh(-e' grad p_d) (the (4.1) form of
+the unstated g(e), digest 1.2). Past the end of its path the vehicle drives on straight (exit).
+Config keys: docs/safety.md.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from agents.controller import ControlOutput, Neighbour, Observation, QPReport, param
+from agents.controllers import controller_params
+from shoal.control.stale import reachable_ellipse
+from shoal.errors import ScenarioError
+from shoal.geometry.body import vehicle_body
+from shoal.geometry.paths import BSplinePath, path_from_table
+
+from .cbf import clf_cbf_qp, clf_row, lane_rows, stale_vehicle_rows, vehicle_rows
+from .lanes import lanes_from_scenario
+from .pf import offset_point
+
+
+def dead_reckon(nb: Neighbour, t: float) -> np.ndarray:
+    """Neighbour pose advanced from nb.t to t with its last command (exact unicycle arc)."""
+    tau = max(0.0, t - nb.t)
+    x, y, phi = nb.pose
+    v, w = nb.u[0], nb.u[1]
+    if abs(w) < 1e-9:
+        return np.array([x + v * tau * np.cos(phi), y + v * tau * np.sin(phi), phi])
+    phi2 = phi + w * tau
+    return np.array([x + v / w * (np.sin(phi2) - np.sin(phi)),
+                     y - v / w * (np.cos(phi2) - np.cos(phi)), phi2])
+
+
+class ClfCbfPathFollowing:
+    def __init__(self, vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> None:
+        p = controller_params(vehicle, scenario)
+        pk = f"{key}.params"
+        world = scenario["world"]
+        self.eps = param(p, "eps", [1.5, 0.0], pk)  # [ref] eps_x = 1.5 m
+        self.v_d = param(p, "v_d", 6.0, pk)  # m/s along the path ([ref] 6 and 8)
+        self.k_e = param(p, "k_e", 1.0, pk)
+        self.alpha = param(p, "alpha", 2.0, pk)  # CLF rate (4.7)
+        self.beta_vehicle = param(p, "beta_vehicle", 1.0, pk)  # (4.18), [ref] 1
+        self.beta_lane = param(p, "beta_lane", 5.0, pk)  # (4.22), [ref] 5
+        self.q = param(p, "q", 1.0, pk)  # CLF relaxation weight (4.23)
+        self.margin = param(p, "margin", 0.1, pk)
+        self.h_margin = param(p, "h_margin", 0.01, pk)  # sampled-data offset (cbf.py)
+        v_max = param(p, "v_max", float(world["v_max"]), pk)
+        v_min = param(p, "v_min", float(world["v_min"]), pk)
+        w_max = param(p, "omega_max", float(world["omega_max"]), pk)
+        self.u_min, self.u_max = np.array([v_min, -w_max]), np.array([v_max, w_max])
+        if self.eps[0] == 0 or self.eps[1] != 0:
+            raise ScenarioError(f"{pk}.eps", "sec. 4.2 needs eps = [eps_x != 0, 0]")
+        for name in ("alpha", "beta_vehicle", "beta_lane", "q"):
+            if not getattr(self, name) > 0:
+                raise ScenarioError(f"{pk}.{name}", "must be positive")
+        for name in ("margin", "h_margin"):
+            if getattr(self, name) < 0:
+                raise ScenarioError(f"{pk}.{name}", "must be >= 0")
+        if not v_min <= 0 <= v_max:
+            raise ScenarioError(f"{pk}.v_min", "the input box must contain v_f = 0")
+        dt = 1.0 / float(scenario["run"]["control_rate"])
+        path_rate = float(scenario.get("network", {}).get("path_rate", 1.0))
+        self.stale_after = param(p, "stale_after", max(1.0 / path_rate, dt) + 1e-6, pk)
+        if not self.stale_after > 0:
+            raise ScenarioError(f"{pk}.stale_after", "must be positive")
+        current = float(np.hypot(*world.get("current", [0.0, 0.0])))
+        self.bodies, self.speed_limits, self.starts = {}, {}, {}
+        for i, v in enumerate(scenario["vehicles"]):
+            body = vehicle_body(v, scenario, f"vehicles[{i}]")
+            if body.offset != 0:
+                raise ScenarioError(f"vehicles[{i}].params.body_offset",
+                                    "clf_cbf centres the body ellipse at the pose (sec. 4.2): 0")
+            self.bodies[v["id"]] = body.axes + self.margin
+            pj = controller_params(v, scenario)
+            self.speed_limits[v["id"]] = (current + max(
+                abs(float(pj.get("v_min", world["v_min"]))),
+                abs(float(pj.get("v_max", world["v_max"])))),
+                abs(float(pj.get("omega_max", world["omega_max"]))))
+            self.starts[v["id"]] = Neighbour(v["id"], 0.0, 0.0, 0.0, 0.0,
+                                             np.asarray(v["start"], float), np.zeros(2))
+        self.id = vehicle["id"]
+        self.axes = self.bodies[self.id]
+        table = vehicle.get("path", {})
+        if table.get("kind") != "bspline":
+            raise ScenarioError(f"{key}.path.kind", "clf_cbf follows a B-spline path (bspline)")
+        self.path: BSplinePath = path_from_table(table, f"{key}.path")  # type: ignore[assignment]
+        self.lanes = lanes_from_scenario(scenario)
+        self.gamma = float(vehicle.get("gamma0", 0.0))
+
+    def step(self, obs: Observation) -> ControlOutput:
+        pose = np.asarray(obs.pose, float)
+        p_d, grad = self.path.point(self.gamma), self.path.tangent(self.gamma)
+        e = offset_point(pose, self.eps) - p_d  # inertial PF error (sec. 4.2)
+        gamma_dot = self.v_d - self.k_e * np.tanh(-float(e @ grad))  # gamma_d + g(e)
+        known = {**self.starts, **obs.neighbours}
+        known.pop(self.id, None)
+        unheard = sum(j not in obs.neighbours for j in known)
+        if obs.t > 0 and unheard:  # restarted: a neighbour's position is not known yet
+            return self._hold(e, unheard)
+        fresh, stale = {}, {}
+        for j, nb in known.items():
+            axes_j = self.bodies.get(j, self.axes)
+            age = obs.t - nb.t
+            if age <= self.stale_after:
+                fresh[j] = (dead_reckon(nb, obs.t), axes_j)
+                continue
+            v_j, w_j = self.speed_limits.get(j, (float(self.u_max[0]), float(self.u_max[1])))
+            stale[j] = (nb.pose, reachable_ellipse(axes_j, age, v_j, w_j, horizon=obs.dt))
+        vrows = vehicle_rows(self.id, pose, self.axes, fresh, self.beta_vehicle,
+                             self.h_margin)  # (4.17)-(4.18), shared
+        vrows += stale_vehicle_rows(pose, self.axes, stale, self.beta_vehicle, self.h_margin)
+        lrows = lane_rows(pose, self.axes, self.lanes, self.beta_lane,
+                          self.h_margin)  # (4.21)-(4.22)
+        out = clf_cbf_qp(clf_row(e, pose, self.eps, grad, gamma_dot, self.alpha),  # (4.23)
+                         vrows + lrows, self.q, self.u_min, self.u_max)
+        if out.status == "fallback" and stale and all(r.b >= 0 for r in lrows):
+            # a stale neighbour's reach cannot be kept clear: stop, which keeps every shared
+            # row (u = 0 satisfies them while h >= h_margin) and the lanes; fleeing a guess
+            # of where the neighbour is, the least-violating command could meet it. (Over a
+            # lane margin, stopping would stay there: the fallback's lane-keeping command.)
+            out.u = np.clip(np.zeros(2), self.u_min, self.u_max)
+        values = {"path_error": float(np.hypot(*e)),
+                  "goals_reached": float(self.gamma >= self.path.length), "mu": out.mu,
+                  "neighbours_stale": float(len(stale))}
+        if vrows:
+            values["barrier_min_vehicle"] = min(r.h for r in vrows)
+        if lrows:
+            values["barrier_min_lane"] = min(r.h for r in lrows)
+        rows = vrows + lrows
+        values["lanes_active"] = float(sum(rows[k].kind == "lane" for k in out.active))
+        qp = QPReport(status=out.status, solve_us=out.solve_us,
+                      active=[rows[k].id for k in out.active if rows[k].kind == "vehicle"],
+                      fallback=out.status == "fallback")
+        result = ControlOutput(u=out.u, gamma=self.gamma, gamma_dot=gamma_dot, values=values,
+                               qp=qp)
+        self.gamma += gamma_dot * obs.dt
+        return result
+
+    def _hold(self, e: np.ndarray, unheard: int) -> ControlOutput:
+        """Stop (the documented safe command) while a neighbour's position is unknown."""
+        u = np.clip(np.zeros(2), self.u_min, self.u_max)
+        return ControlOutput(u=u, gamma=self.gamma, gamma_dot=0.0,
+                             values={"path_error": float(np.hypot(*e)), "mu": 0.0,
+                                     "neighbours_stale": float(unheard)},
+                             qp=QPReport(status="fallback", solve_us=0.0, active=[],
+                                         fallback=True))

@@ -1,0 +1,229 @@
+"""CPF controller "cpf": safe cooperative path following of an integrator (thesis sec. 4.3).
+
+Each step: the outer cooperative QP (4.29)/(4.34) gives the path-variable rate theta_i, the inner
+safe PF QP (4.26)/(4.33) the velocity command u_i (`shoal.control.cpf`). Neighbour estimates
+(Assumptions 6-7) come from the delivered PathInfo messages, predicted to the current time with
+the neighbour's last rates: gamma_hat_j += gamma_dot_j age, x_hat_j += u_j age. Neighbour paths
+come from the scenario (every vehicle's `path` table); a neighbour whose path is unknown is
+described by its `extra` virtual point (xd, yd, tx, ty) if sent, else left out of the outer QP.
+
+Priorities: `obs.priorities` (from the supervisor) if any, else the desired priorities of the
+scenario (vehicle key `priority`, default: the vehicle id; larger = higher). With scenario
+`priorities = false` no gating: the ungated QPs (4.26), (4.29) with every neighbour.
+
+Stale information (docs/faults.md): a neighbour heard longer than `stale_after` ago (default
+its on-time age: the PathInfo period or one control period, whichever is longer) is taken at its
+last known position grown by its reach, sqrt(2) u_max age (plus the current), closing in at
+that speed: the one-sided row (4.27r) with u_hat_j = 0, du_j = sqrt(2) u_max, D_s + reach.
+
+Config ([controller] or the vehicle's params): v_d, p1, alpha1, beta1, p2, alpha2, beta2,
+theta_max, active_tol, reciprocal, stale_after; [cpf] safety_distance (D_s, shared by the fleet);
+world.u_max bounds u.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from agents.controller import ControlOutput, Neighbour, Observation, QPReport, param
+from agents.controllers import controller_params
+from shoal.control.stale import reach_radius
+from shoal.errors import ScenarioError
+from shoal.geometry.paths import Path, path_from_table
+
+from .cpf import (
+    CpfGains,
+    CpfSolution,
+    NeighbourEstimate,
+    closing_in,
+    cooperative_rate,
+    higher_priority,
+    safe_pf_command,
+)
+
+RELEASE_DISTANCE = 2.0  # x D_s: a trapped vehicle's swap ends this far from the other [ours]
+DEFAULT_SAFETY_DISTANCE = 1.0  # m, D_s when the scenario has no [cpf] table (thesis: unstated)
+
+
+def desired_priorities(scenario: dict[str, Any]) -> dict[int, int]:
+    """Vehicle id -> desired priority (key `priority`, default the id); must be distinct."""
+    out: dict[int, int] = {}
+    for i, v in enumerate(scenario["vehicles"]):
+        prio = v.get("priority", v["id"])
+        if isinstance(prio, bool) or not isinstance(prio, int):
+            raise ScenarioError(f"vehicles[{i}].priority", f"expected an integer, got {prio!r}")
+        if prio in out.values():
+            raise ScenarioError(f"vehicles[{i}].priority",
+                                f"priority {prio} is used twice (priorities must be distinct)")
+        out[v["id"]] = prio
+    return out
+
+
+class CooperativePathFollowing:
+    def __init__(self, vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> None:
+        p = controller_params(vehicle, scenario)
+        pk = f"{key}.params"
+        if vehicle.get("model") != "integrator":
+            raise ScenarioError(f"{key}.model", "controller 'cpf' needs model = 'integrator'")
+        d = CpfGains()
+        d_s = float(scenario.get("cpf", {}).get("safety_distance", DEFAULT_SAFETY_DISTANCE))
+        if not d_s > 0:
+            raise ScenarioError("cpf.safety_distance", "must be positive")
+        self.gains = CpfGains(
+            safety_distance=d_s,
+            v_d=param(p, "v_d", d.v_d, pk),
+            p1=self._positive(p, "p1", d.p1, pk), alpha1=self._positive(p, "alpha1", d.alpha1, pk),
+            beta1=self._positive(p, "beta1", d.beta1, pk), p2=self._positive(p, "p2", d.p2, pk),
+            alpha2=self._positive(p, "alpha2", d.alpha2, pk),
+            beta2=self._positive(p, "beta2", d.beta2, pk),
+            u_max=float(scenario.get("world", {}).get("u_max", d.u_max)),
+            theta_max=self._positive(p, "theta_max", d.theta_max, pk),
+            active_tol=self._positive(p, "active_tol", d.active_tol, pk),
+            reciprocal=param(p, "reciprocal", d.reciprocal, pk),
+            accel_max=self._positive(p, "accel_max", d.accel_max, pk),
+            u_accel_max=self._positive(p, "u_accel_max", d.u_accel_max, pk),
+        )
+        if "path" not in vehicle:
+            raise ScenarioError(f"{key}.path", "required by controller 'cpf'")
+        self.id = int(vehicle["id"])
+        self.paths: dict[int, Path] = {}
+        for i, v in enumerate(scenario["vehicles"]):
+            if "path" in v:
+                self.paths[int(v["id"])] = path_from_table(v["path"], f"vehicles[{i}].path")
+        self.path = self.paths[self.id]
+        self.desired = desired_priorities(scenario)
+        dt = 1.0 / float(scenario["run"]["control_rate"])
+        path_rate = float(scenario.get("network", {}).get("path_rate", 1.0))
+        self.stale_after = self._positive(p, "stale_after", max(1.0 / path_rate, dt) + 1e-6, pk)
+        # integrator: each axis saturates at u_max (p_dot = sat(u)), plus the current
+        self.speed_limit = float(np.sqrt(2.0) * self.gains.u_max
+                                 + np.hypot(*scenario.get("world", {}).get("current", [0, 0])))
+        self.gated = bool(scenario.get("priorities", True))
+        self.gamma = float(vehicle.get("gamma0", 0.0))
+        self.overtaken: int | None = None  # neighbour this vehicle overtakes while trapped
+        self.theta_prev: float | None = None  # last rate and command (rate bounds, 4.30r/4.27r)
+        self.u_prev: np.ndarray | None = None
+
+    @staticmethod
+    def _positive(p: dict[str, Any], name: str, default: float, pk: str) -> float:
+        val = param(p, name, default, pk)
+        if not val > 0:
+            raise ScenarioError(f"{pk}.{name}", "must be positive")
+        return val
+
+    def _estimate(self, n: Neighbour, t: float) -> tuple[NeighbourEstimate | None, float]:
+        age = max(t - n.t, 0.0)
+        gamma = n.gamma + n.gamma_dot * age
+        u = np.asarray(n.u, float)[:2]
+        x = np.asarray(n.pose, float)[:2] + u * age
+        stale = age > self.stale_after
+        if n.id in self.paths:
+            x_d, grad = self.paths[n.id].point(gamma), self.paths[n.id].tangent(gamma)
+        elif all(k in n.extra for k in ("xd", "yd", "tx", "ty")):
+            grad = np.array([n.extra["tx"], n.extra["ty"]])
+            x_d = np.array([n.extra["xd"], n.extra["yd"]]) + grad * n.gamma_dot * age
+        else:
+            return None, gamma
+        # (4.30r)/(4.27r): j's rate and command may have changed by up to a age since the
+        # message (the fleet shares [controller], so j's bounds are ours); no bound: thesis rows
+        a, a_u = self.gains.accel_max, self.gains.u_accel_max
+        est = NeighbourEstimate(n.id, x, u, gamma, float(n.gamma_dot), x_d, grad,
+                                theta_change=a * age if np.isfinite(a) else 0.0,
+                                u_change=a_u * age if np.isfinite(a_u) else 0.0)
+        if stale:
+            # heard too long ago (docs/faults.md): anywhere within its reach of its last
+            # position, moving toward us at its top speed; one-sided (it may not hear us)
+            est.x, est.u = np.asarray(n.pose, float)[:2], np.zeros(2)
+            est.u_change = self.speed_limit
+            est.extra_distance = reach_radius(age, self.speed_limit)
+        return est, gamma
+
+    def _update_overtake(self, outer: CpfSolution, priorities: dict[int, int],
+                         x_d: np.ndarray, obs: Observation,
+                         estimates: list[NeighbourEstimate]) -> None:
+        """Trapped (the gated outer QP has no solution, or active barrier rows push the
+        virtual point both ways, the step before it has none): overtake the lowest-priority of the
+        active higher-priority neighbours; release once its virtual point is RELEASE_DISTANCE
+        D_s away."""
+        if not self.gated:
+            return
+        if self.overtaken is not None:
+            n = obs.neighbours[self.overtaken]
+            if n.id in self.paths:
+                far = np.hypot(*(x_d - self.paths[n.id].point(n.gamma)))
+                if far > RELEASE_DISTANCE * self.gains.safety_distance:
+                    self.overtaken = None
+            return
+        near = RELEASE_DISTANCE * self.gains.safety_distance
+        closing, squeezed = closing_in(x_d, self.path.tangent(self.gamma), estimates, near)
+        cands = closing if squeezed else list(outer.active) if outer.fallback else []
+        if cands:
+            self.overtaken = min(cands, key=lambda j: priorities.get(j, -(10 ** 9)))
+
+    def step(self, obs: Observation) -> ControlOutput:
+        x = np.asarray(obs.pose, float)[:2]
+        x_d, grad = self.path.point(self.gamma), self.path.tangent(self.gamma)
+        priorities = obs.priorities or self.desired
+        # trapped-vehicle swap [ours] (docs/cpf.md): a neighbour that overtakes me counts as
+        # higher, the one I overtake as lower
+        over_me = {j for j, n in obs.neighbours.items()
+                   if n.extra.get("overtake", -1.0) == float(self.id)}
+        if self.overtaken is not None and (self.overtaken not in obs.neighbours
+                                           or self.overtaken in over_me):
+            self.overtaken = None
+        # the overtaken neighbour is dropped only once it acknowledges (extra yield_<my id>)
+        acked = self.overtaken is not None and \
+            obs.neighbours[self.overtaken].extra.get(f"yield_{self.id}", 0.0) > 0.5
+        higher = set(higher_priority(self.id, priorities, obs.neighbours)) | over_me
+        if acked:
+            higher.discard(self.overtaken)
+        kept = higher if self.gated else set(obs.neighbours)
+        outer_nb, inner_nb, gammas, dists = [], [], [], []
+        for j in sorted(obs.neighbours):
+            est, gamma_j = self._estimate(obs.neighbours[j], obs.t)
+            gammas.append(gamma_j)
+            x_j = np.asarray(obs.neighbours[j].pose, float)[:2]
+            dists.append(float(np.hypot(*(x - x_j))))
+            if j not in kept or est is None:
+                continue
+            # j also implements the barrier toward i unless it has the higher known priority
+            # (or has not been heard lately: then it may not hear us either)
+            est.mutual = (not self.gated or self.id not in priorities
+                          or j not in priorities) \
+                and obs.t - obs.neighbours[j].t <= self.stale_after
+            outer_nb.append(est)
+            inner_nb.append(est)
+        outer = cooperative_rate(self.gamma, x_d, grad, outer_nb, self.gains,
+                                 theta_prev=self.theta_prev, dt=obs.dt)
+        theta = float(outer.value)
+        inner = safe_pf_command(x, x_d, grad, theta, inner_nb, self.gains, u_prev=self.u_prev,
+                                dt=obs.dt)
+        self.theta_prev, self.u_prev = theta, np.asarray(inner.value, float).copy()
+        self._update_overtake(outer, priorities, x_d, obs, outer_nb)
+        failed = [r.status for r in (outer, inner) if r.status != "solved"]
+        report = QPReport(status=failed[0] if failed else "solved",
+                          solve_us=outer.solve_us + inner.solve_us,
+                          active=inner.active, active_gamma=outer.active,
+                          fallback=outer.fallback or inner.fallback)
+        values = {
+            "gamma": self.gamma, "gamma_dot": theta, "path_speed": theta,
+            "path_error": float(np.hypot(*(x - x_d))),
+            "consensus_error": max((abs(self.gamma - g) for g in gammas), default=0.0),
+            "mu": outer.slack, "delta": inner.slack,
+            "priority": float(priorities.get(self.id, self.desired[self.id])),
+            "n_active": float(len(inner.active)), "n_active_gamma": float(len(outer.active)),
+            "overtake": float(-1 if self.overtaken is None else self.overtaken),
+        }
+        if dists:
+            values["min_distance"] = min(dists)
+        out = ControlOutput(u=np.asarray(inner.value, float).copy(), gamma=self.gamma,
+                            gamma_dot=theta, values=values, qp=report,
+                            path_extra={"xd": float(x_d[0]), "yd": float(x_d[1]),
+                                        "tx": float(grad[0]), "ty": float(grad[1]),
+                                        "overtake": float(-1 if self.overtaken is None
+                                                          else self.overtaken),
+                                        **{f"yield_{j}": 1.0 for j in over_me}})
+        self.gamma += theta * obs.dt
+        return out

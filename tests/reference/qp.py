@@ -1,0 +1,83 @@
+"""The one validating wrapper around piqp's dense solver that every Shoal QP goes through.
+
+piqp form: min 1/2 x'Px + c'x  s.t.  h_l <= Gx <= h_u,  x_l <= x <= x_u.
+piqp traps (../shared/dependency-notes.md): arguments by keyword only; shapes checked here
+(piqp does not raise on a wrong shape); `solve` only after a successful `setup`; the status is
+always checked (an infeasible problem returns a finite, meaningless x); NaN input is rejected
+here instead of reaching the solver.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import piqp
+
+
+@dataclass
+class QPResult:
+    x: np.ndarray | None  # None unless status == "solved"
+    status: str  # "solved", "infeasible", "max_iter", "invalid_input", "error"
+    solve_us: float
+    iterations: int = 0
+
+
+_STATUS = {
+    piqp.PIQP_SOLVED: "solved",
+    piqp.PIQP_PRIMAL_INFEASIBLE: "infeasible",
+    piqp.PIQP_DUAL_INFEASIBLE: "infeasible",
+    piqp.PIQP_MAX_ITER_REACHED: "max_iter",
+}
+
+
+def solve_qp(P: np.ndarray, c: np.ndarray, G: np.ndarray | None = None,
+             h_u: np.ndarray | None = None, h_l: np.ndarray | None = None,
+             x_l: np.ndarray | None = None, x_u: np.ndarray | None = None,
+             eps_abs: float = 1e-9, eps_rel: float = 1e-9) -> QPResult:
+    """Solve one dense QP. Never raises on numerical trouble; read `status`."""
+    t0 = time.perf_counter()
+    P = np.atleast_2d(np.asarray(P, float))
+    c = np.asarray(c, float).ravel()
+    n = c.size
+    arrays = [P, c]
+    if P.shape != (n, n):
+        return QPResult(None, "invalid_input", 0.0)
+    kw: dict[str, np.ndarray] = {"P": P, "c": c}
+    if G is not None:
+        G = np.atleast_2d(np.asarray(G, float))
+        m = G.shape[0]
+        if G.shape != (m, n):
+            return QPResult(None, "invalid_input", 0.0)
+        hu = np.full(m, np.inf) if h_u is None else np.asarray(h_u, float).ravel()
+        hl = np.full(m, -np.inf) if h_l is None else np.asarray(h_l, float).ravel()
+        if hu.shape != (m,) or hl.shape != (m,):
+            return QPResult(None, "invalid_input", 0.0)
+        arrays += [G, hu[np.isfinite(hu)], hl[np.isfinite(hl)]]
+        kw.update(G=G, h_u=hu, h_l=hl)
+    for name, b in (("x_l", x_l), ("x_u", x_u)):
+        if b is not None:
+            b = np.asarray(b, float).ravel()
+            if b.shape != (n,):
+                return QPResult(None, "invalid_input", 0.0)
+            arrays.append(b[np.isfinite(b)])
+            kw[name] = b
+    if not all(np.all(np.isfinite(a)) for a in arrays):
+        return QPResult(None, "invalid_input", 0.0)
+    solver = piqp.DenseSolver()
+    solver.settings.eps_abs = eps_abs
+    solver.settings.eps_rel = eps_rel
+    solver.settings.verbose = False
+    try:
+        solver.setup(**kw)
+    except Exception:  # piqp raises ValueError/RuntimeError on rejected data
+        return QPResult(None, "error", (time.perf_counter() - t0) * 1e6)
+    status = solver.solve()
+    dt = (time.perf_counter() - t0) * 1e6
+    name = _STATUS.get(status, "error")
+    x = np.array(solver.result.x, float)
+    if name == "solved" and not np.all(np.isfinite(x)):
+        name = "error"
+    iters = int(getattr(solver.result.info, "iter", 0))
+    return QPResult(x if name == "solved" else None, name, dt, iters)
