@@ -1,16 +1,19 @@
-"""The vehicle process loop: decode -> Observation -> controller.step -> encode.
+"""The vehicle process loop: receive -> observe -> controller.step -> emit, on the main thread.
 
 Each agent answers its own VehicleState (tick k) with a Command tagged k, publishes
 Diagnostics every step and PathInfo at network.path_rate (sim time). Messages from other
 vehicles and from targets pass through the link emulation of shoal.net (loss and latency at the
 receiving end, seeded per link) and are delivered to the controller when their sim time comes.
+
+The handlers (`on_*`) run on the main loop (`Node.run_until`) and only fold a message into the
+agent's state; a VehicleState makes it the pending tick, which `run` steps once its inputs are
+in (lockstep: the waits below, each bounded by PATH_WAIT_S and counted when it times out).
 """
 
 from __future__ import annotations
 
 import heapq
 import math
-import threading
 from typing import Any
 
 import numpy as np
@@ -64,10 +67,14 @@ class Agent:
         self.new_obstacles = False
         self.priorities: dict[int, int] = {}
         self.pose = np.array(self.vehicle["start"], float)
-        self.lock = threading.Lock()
-        self.heard = threading.Condition(self.lock)  # a PathInfo arrived (before loss emulation)
+        self.state: VehicleState | None = None  # the pending tick, not yet answered
+        self.recorder_up = False
         self.path_heard: dict[int, float] = {}  # neighbour id -> send time of its latest PathInfo
-        self.live_agents: set[int] = set()
+        # the world starts tick 0 only once every agent is up, so a first incarnation knows
+        # them all alive (its own token view may lag the world's); a restarted agent learns
+        # from the tokens, since a dead neighbour has none to tell it
+        self.live_agents: set[int] = (set() if node.incarnation else
+                                      {v["id"] for v in sc["vehicles"]})
         self.world_heard: dict[float, int] = {}  # tick time -> world messages heard for it
         self.lockstep = sc["run"]["mode"] == "lockstep"
         self.priority_order = bool(sc["network"]["priority_order"])
@@ -93,81 +100,72 @@ class Agent:
     def on_path(self, key: str, msg: PathInfo) -> None:
         if msg.id == self.vid:
             return
-        with self.lock:
-            self.path_heard[msg.id] = max(msg.t, self.path_heard.get(msg.id, -1.0))
-            self.heard.notify_all()
-            if msg.extra.get("resync", 0.0) > 0.5:
-                return  # a restarted neighbour still waiting for its gamma: nothing to use yet
-            t_rx = self.link(f"vehicle{msg.id}->vehicle{self.vid}").deliver(
-                msg.t, self.pose[:2], np.asarray(msg.pose[:2]))
-            if t_rx is not None:  # sent during tick k: usable from tick k+1 on, never racing k,
-                # except from a higher-priority vehicle in priority order (it decided first)
-                first = self.priority_order and self._priority(msg.id) > self._priority(self.vid)
-                self._queue(max(t_rx, msg.t + (0.0 if first else self.dt)), "path", msg)
+        self.path_heard[msg.id] = max(msg.t, self.path_heard.get(msg.id, -1.0))
+        if msg.extra.get("resync", 0.0) > 0.5:
+            return  # a restarted neighbour still waiting for its gamma: nothing to use yet
+        t_rx = self.link(f"vehicle{msg.id}->vehicle{self.vid}").deliver(
+            msg.t, self.pose[:2], np.asarray(msg.pose[:2]))
+        if t_rx is not None:  # sent during tick k: usable from tick k+1 on, never racing k,
+            # except from a higher-priority vehicle in priority order (it decided first)
+            first = self.priority_order and self._priority(msg.id) > self._priority(self.vid)
+            self._queue(max(t_rx, msg.t + (0.0 if first else self.dt)), "path", msg)
 
     def _priority(self, vid: int) -> int:
         return self.priorities.get(vid, self.desired_priority.get(vid, vid))
 
-    def _await_higher_priority(self, t: float) -> None:
+    def _higher_priority_ready(self, t: float) -> bool:
         """network.priority_order (lockstep): decide after every live higher-priority
         neighbour has published its PathInfo of this tick, so its current rate and command
         are used instead of last tick's (bounded wait; a cycle of differing priority vectors
         only costs PATH_WAIT_S)."""
         mine = self._priority(self.vid)
-        higher = {j for j in self.live_agents - {self.vid} if self._priority(j) > mine}
-        if higher:
-            self.heard.wait_for(lambda: all(self.path_heard.get(j, -1.0) >= t - 1e-6
-                                            for j in higher & self.live_agents)
-                                or self.node.stop.is_set(), PATH_WAIT_S)
+        return all(self.path_heard.get(j, -1.0) >= t - 1e-6 for j in self.live_agents
+                   if j != self.vid and self._priority(j) > mine)
 
     def on_agent_alive(self, key: str, up: bool) -> None:
         vid = int(key.rsplit("/", 1)[1])
-        with self.lock:
-            (self.live_agents.add if up else self.live_agents.discard)(vid)
-            self.heard.notify_all()
+        (self.live_agents.add if up else self.live_agents.discard)(vid)
 
-    def _await_neighbour_paths(self, t: float) -> None:
-        """Lockstep: if the previous tick was a PathInfo tick, wait (bounded) until every live
-        neighbour's PathInfo of that tick is here, so deliveries do not depend on thread timing.
-        Loss is decided afterwards by the link model, as if on the air."""
+    def _neighbour_paths_ready(self, t: float) -> bool:
+        """Lockstep: if the previous tick was a PathInfo tick, every live neighbour's PathInfo
+        of that tick must be here, so deliveries do not depend on thread timing. Loss is
+        decided afterwards by the link model, as if on the air."""
         t_prev = t - self.dt
-        if not self.lockstep or t_prev < -1e-9:
-            return
+        if t_prev < -1e-9:
+            return True
         k = round(t_prev / self.path_period)
         if abs(k * self.path_period - t_prev) > 1e-6:
-            return
-        others = self.live_agents - {self.vid}
-        self.heard.wait_for(lambda: all(self.path_heard.get(j, -1.0) >= t_prev - 1e-6
-                                        for j in others & self.live_agents)
-                            or self.node.stop.is_set(), PATH_WAIT_S)
+            return True
+        return all(self.path_heard.get(j, -1.0) >= t_prev - 1e-6 for j in self.live_agents
+                   if j != self.vid)
+
+    def _world_ready(self, msg: VehicleState) -> bool:
+        """The world's messages of this tick (targets, detections) come first."""
+        return not msg.pre or self.world_heard.get(round(msg.t, 6), 0) >= msg.pre
 
     def _heard_from_world(self, t: float) -> None:
         t = round(t, 6)
         self.world_heard[t] = self.world_heard.get(t, 0) + 1
-        self.heard.notify_all()
 
     def on_target(self, key: str, msg: TargetState) -> None:
-        with self.lock:
-            self._heard_from_world(msg.t)
-            t_rx = self.link(f"target{msg.id}->vehicle{self.vid}").deliver(
-                msg.t, self.pose[:2], np.asarray(msg.pose[:2]))
-            if t_rx is not None:
-                self._queue(t_rx, "target", msg)
+        self._heard_from_world(msg.t)
+        t_rx = self.link(f"target{msg.id}->vehicle{self.vid}").deliver(
+            msg.t, self.pose[:2], np.asarray(msg.pose[:2]))
+        if t_rx is not None:
+            self._queue(t_rx, "target", msg)
 
     def on_obstacles(self, key: str, msg: Obstacles) -> None:
         if msg.observer != self.vid:
             return
-        with self.lock:
-            self._heard_from_world(msg.t)
-            corners = np.asarray(msg.corners, float).reshape(-1, 4, 2)
-            for oid, c in zip(msg.ids, corners, strict=True):
-                if oid not in self.obstacles:
-                    self.new_obstacles = True
-                self.obstacles[oid] = c
+        self._heard_from_world(msg.t)
+        corners = np.asarray(msg.corners, float).reshape(-1, 4, 2)
+        for oid, c in zip(msg.ids, corners, strict=True):
+            if oid not in self.obstacles:
+                self.new_obstacles = True
+            self.obstacles[oid] = c
 
     def on_priorities(self, key: str, msg: Priorities) -> None:
-        with self.lock:
-            self.priorities = {int(k): int(v) for k, v in msg.priorities.items()}
+        self.priorities = {int(k): int(v) for k, v in msg.priorities.items()}
 
     def on_world_alive(self, key: str, up: bool) -> None:
         self.world_up = up
@@ -176,27 +174,27 @@ class Agent:
         elif self.world_seen:
             # the world died, or this process was frozen past the lease (docs/faults.md): stop
             # only if the world's token does not come back within the grace period
-            timer = threading.Timer(WORLD_GONE_GRACE_S, self._world_gone)
-            timer.daemon = True
-            timer.start()
+            self.node.call_later(WORLD_GONE_GRACE_S, self._world_gone)
 
     def _world_gone(self) -> None:
         if not self.world_up:
             self.node.stop.set()
+
+    def on_recorder_alive(self, key: str, up: bool) -> None:
+        self.recorder_up = self.recorder_up or up
 
     def on_clock(self, key: str, msg: Clock) -> None:
         if msg.final:
             self.node.stop.set()  # the world ended the run: nothing left to answer
 
     def on_supervisor_alive(self, key: str, up: bool) -> None:
-        """The supervisor went away: keep the last priority vector, report the time (issue 8)."""
-        with self.lock:
-            if up:
-                self.supervisor_seen = True
-                return
-            if not self.supervisor_seen or self.node.stop.is_set():
-                return
-            self.supervisor_lost_s = self.t
+        """The supervisor went away: keep the last priority vector, report the time."""
+        if up:
+            self.supervisor_seen = True
+            return
+        if not self.supervisor_seen or self.node.stop.is_set():
+            return
+        self.supervisor_lost_s = self.t
         self.node.publish(self.node.keys.events, Event(
             t=self.t, level="warning", source=f"agent-{self.vid}",
             text=f"supervisor lost; keeping priorities {self.priorities}"))
@@ -221,37 +219,52 @@ class Agent:
                     self.new_target = True
 
     def on_state(self, key: str, msg: VehicleState) -> None:
-        if msg.id != self.vid:
-            return
-        with self.lock:
+        if msg.id == self.vid:
+            if self.state is not None:
+                self.node.wait_timeouts["ticks_skipped"] += 1  # a newer tick came first
+            self.state = msg
+
+    def _inputs_ready(self, msg: VehicleState) -> bool:
+        return (self._world_ready(msg) and self._neighbour_paths_ready(msg.t)
+                and (not self.priority_order or self._higher_priority_ready(msg.t)))
+
+    def run(self) -> None:
+        """receive -> observe -> step -> emit, until the stop flag."""
+        run_until = self.node.run_until
+        while run_until(lambda: self.state is not None):
+            msg = self.state
+            if self.lockstep and not run_until(lambda m=msg: self._inputs_ready(m), PATH_WAIT_S) \
+                    and not self.node.stop.is_set():
+                for name, ok in (("world", self._world_ready(msg)),
+                                 ("paths", self._neighbour_paths_ready(msg.t)),
+                                 ("priority", not self.priority_order
+                                  or self._higher_priority_ready(msg.t))):
+                    self.node.wait_timeouts[name] += not ok
             if self.node.stop.is_set():
                 return
-            self.pose = np.asarray(msg.pose)
-            self.t = msg.t
-            self._await_neighbour_paths(msg.t)
-            if self.priority_order and self.lockstep:
-                self._await_higher_priority(msg.t)
-            if self.lockstep and msg.pre:  # the world's messages of this tick come first
-                t_key = round(msg.t, 6)
-                self.heard.wait_for(lambda: self.world_heard.get(t_key, 0) >= msg.pre
-                                    or self.node.stop.is_set(), PATH_WAIT_S)
-            for old in [k for k in self.world_heard if k < msg.t - 1e-6]:
-                del self.world_heard[old]
-            self._deliver_due(msg.t)
-            obs = Observation(t=msg.t, dt=self.dt, tick=msg.tick, pose=self.pose,
-                              vel=np.asarray(msg.vel), neighbours=dict(self.neighbours),
-                              target=self.target, new_target=self.new_target,
-                              obstacles=dict(self.obstacles), new_obstacles=self.new_obstacles,
-                              priorities=dict(self.priorities))
-            self.new_target = self.new_obstacles = False
-            if self.resync_pending and not self.resync(obs):
-                # coordinated, restarted, no neighbour heard yet: hold still (safe stop)
-                gamma = float(self.controller.gamma)
-                out = ControlOutput(u=SAFE_STOP.copy(), gamma=gamma, gamma_dot=0.0,
-                                    path_extra={"resync": 1.0})
-            else:
-                out = self.safe_step(obs)
-            self.emit(msg, out)
+            msg, self.state = self.state, None  # the newest tick if one came meanwhile
+            self.step(msg)
+
+    def step(self, msg: VehicleState) -> None:
+        self.pose = np.asarray(msg.pose)
+        self.t = msg.t
+        for old in [k for k in self.world_heard if k < msg.t - 1e-6]:
+            del self.world_heard[old]
+        self._deliver_due(msg.t)
+        obs = Observation(t=msg.t, dt=self.dt, tick=msg.tick, pose=self.pose,
+                          vel=np.asarray(msg.vel), neighbours=dict(self.neighbours),
+                          target=self.target, new_target=self.new_target,
+                          obstacles=dict(self.obstacles), new_obstacles=self.new_obstacles,
+                          priorities=dict(self.priorities))
+        self.new_target = self.new_obstacles = False
+        if self.resync_pending and not self.resync(obs):
+            # coordinated, restarted, no neighbour heard yet: hold still (safe stop)
+            gamma = float(self.controller.gamma)
+            out = ControlOutput(u=SAFE_STOP.copy(), gamma=gamma, gamma_dot=0.0,
+                                path_extra={"resync": 1.0})
+        else:
+            out = self.safe_step(obs)
+        self.emit(msg, out)
 
     def resync(self, obs: Observation) -> bool:
         """Re-initialise a restarted agent's gamma: the neighbours' consensus (coordinated
@@ -338,17 +351,16 @@ def main(node: Node, vid: int) -> int:
     node.subscribe(keys.priorities, Priorities, agent.on_priorities)
     node.subscribe(keys.state(vid), VehicleState, agent.on_state)
     node.subscribe(keys.clock, Clock, agent.on_clock)
-    node.bus.watch_alive(keys.alive("world", 0), agent.on_world_alive)
-    node.bus.watch_alive(keys.alive("agent", "*"), agent.on_agent_alive)
-    node.bus.watch_alive(keys.alive("supervisor", 0), agent.on_supervisor_alive)
+    node.watch_alive(keys.alive("world", 0), agent.on_world_alive)
+    node.watch_alive(keys.alive("agent", "*"), agent.on_agent_alive)
+    node.watch_alive(keys.alive("supervisor", 0), agent.on_supervisor_alive)
     # Seeing the recorder's token means its subscriptions reached this process (declared
     # first, same link): announce only then, so the first commands are recorded too.
-    recorder_up = threading.Event()
-    node.bus.watch_alive(keys.alive("recorder", 0), lambda k, up: up and recorder_up.set())
-    recorder_up.wait(PEERS_WAIT_S)
+    node.watch_alive(keys.alive("recorder", 0), agent.on_recorder_alive)
+    if not node.run_until(lambda: agent.recorder_up, PEERS_WAIT_S) and not node.stop.is_set():
+        node.wait_timeouts["recorder"] += 1  # announce anyway: the world decides
     node.announce()
-    node.stop.wait()
-    with agent.lock:
-        series, extra = agent.outputs()
+    agent.run()
+    series, extra = agent.outputs()
     node.write_outputs(series, extra)
     return 0

@@ -1,16 +1,26 @@
 """What every Shoal process shares: its arguments, its bus, message counters, stop signal,
-and the stats/series files it leaves in RUN_DIR for the summary."""
+its one main loop, and the stats/series files it leaves in RUN_DIR for the summary.
+
+Threads: Zenoh calls a subscription's callback on its own network thread. Those callbacks
+only hand the payload over to the process's inbox (`queue.SimpleQueue.put`: no decoding, no
+lock, no publishing, never blocking), and everything else (decode, observe, step, publish)
+runs on the process's main thread in `Node.run_until`, one message at a time, in arrival order.
+"""
 
 from __future__ import annotations
 
 import argparse
+import heapq
+import itertools
 import json
 import os
+import queue
 import signal
 import sys
 import threading
 import time
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -68,8 +78,25 @@ class Counters:
                 "malformed_dropped": dict(self.malformed)}
 
 
+ALIVE = object()  # inbox marker: a liveliness change (payload = alive: bool)
+RAW = object()  # inbox marker: hand the handler the payload bytes undecoded
+
+
+class StopEvent(threading.Event):
+    """The process's stop flag; setting it (signal handler, a handler, any thread) also wakes
+    the main loop. `SimpleQueue.put` is reentrant, so a signal handler may call it."""
+
+    def __init__(self, inbox: queue.SimpleQueue) -> None:
+        super().__init__()
+        self._inbox = inbox
+
+    def set(self) -> None:
+        super().set()
+        self._inbox.put(None)
+
+
 class Node:
-    """A process's connection to the fleet: bus + keys + counters + stop event."""
+    """A process's connection to the fleet: bus + keys + counters + stop event + main loop."""
 
     def __init__(self, role: str, ident: int, args: argparse.Namespace) -> None:
         self.role, self.ident = role, ident
@@ -81,7 +108,11 @@ class Node:
         self.keys = Keys(args.run)
         self.run_dir = Path(args.run_dir) if args.run_dir else None
         self.counters = Counters(self.name)
-        self.stop = threading.Event()
+        self.inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self.stop = StopEvent(self.inbox)
+        self._timers: list[tuple[float, int, Callable[[], None]]] = []
+        self._timer_seq = itertools.count()
+        self.wait_timeouts: dict[str, int] = defaultdict(int)  # bounded waits that timed out
         self.bus = ZenohBus(options_from_args(args), block=must_not_drop)
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, lambda *_: self.stop.set())
@@ -99,15 +130,64 @@ class Node:
             self.counters.malformed_message(key, err)
             return None
 
-    def subscribe(self, key_expr: str, expected: type[Message] | None, handler: Any) -> None:
-        """handler(key, msg) for each valid message on key_expr."""
+    def subscribe(self, key_expr: str, expected: type[Message] | None,
+                  handler: Callable[[str, Any], None]) -> None:
+        """handler(key, msg) on the main loop for each valid message on key_expr."""
+        put = self.inbox.put
+        self.bus.subscribe(key_expr, lambda key, payload: put((handler, expected, key, payload)))
 
-        def _cb(key: str, payload: bytes) -> None:
-            msg = self.receive(key, payload, expected)
-            if msg is not None:
-                handler(key, msg)
+    def subscribe_raw(self, key_expr: str, handler: Callable[[str, bytes], None]) -> None:
+        """handler(key, payload) on the main loop, undecoded (the recorder)."""
+        put = self.inbox.put
+        self.bus.subscribe(key_expr, lambda key, payload: put((handler, RAW, key, payload)))
 
-        self.bus.subscribe(key_expr, _cb)
+    def watch_alive(self, key_expr: str, handler: Callable[[str, bool], None]) -> None:
+        """handler(key, alive) on the main loop for liveliness tokens under key_expr."""
+        put = self.inbox.put
+        self.bus.watch_alive(key_expr, lambda key, up: put((handler, ALIVE, key, up)))
+
+    def call_later(self, delay_s: float, fn: Callable[[], None]) -> None:
+        """Run fn on the main loop after delay_s wall seconds."""
+        heapq.heappush(self._timers, (time.monotonic() + delay_s, next(self._timer_seq), fn))
+
+    def run_until(self, done: Callable[[], bool], timeout: float | None = None,
+                  honour_stop: bool = True) -> bool:
+        """The main loop: dispatch inbox items (and due timers) on this thread until done()
+        is true (returns True), the stop flag is set (False) or `timeout` wall seconds pass
+        (returns done()). The caller counts a wait that timed out (`wait_timeouts`)."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        get = self.inbox.get
+        while not done():
+            if honour_stop and self.stop.is_set():
+                return False
+            now = time.monotonic()
+            wait = 1.0 if deadline is None else deadline - now
+            if self._timers:
+                wait = min(wait, self._timers[0][0] - now)
+            if deadline is not None and deadline - now <= 0:
+                return done()
+            try:
+                item = get(timeout=max(wait, 0.0))
+            except queue.Empty:
+                item = None
+            if item is not None:
+                self._dispatch(item)
+            while self._timers and self._timers[0][0] <= time.monotonic():
+                heapq.heappop(self._timers)[2]()
+        return True
+
+    def run(self) -> None:
+        """Dispatch until the stop flag is set."""
+        self.run_until(lambda: False)
+
+    def _dispatch(self, item: tuple[Any, Any, str, Any]) -> None:
+        handler, expected, key, payload = item
+        if expected is ALIVE or expected is RAW:
+            handler(key, payload)
+            return
+        msg = self.receive(key, payload, expected)
+        if msg is not None:
+            handler(key, msg)
 
     def announce(self) -> None:
         """Declare this process alive (after its subscriptions exist)."""
@@ -119,7 +199,8 @@ class Node:
             return
         (self.run_dir / "stats").mkdir(parents=True, exist_ok=True)
         stats = {"role": self.role, "id": self.ident, "incarnation": self.incarnation,
-                 "cpu_s": time.process_time(),
+                 "cpu_s": time.process_time(), "max_rss_mb": max_rss_mb(),
+                 "wait_timeouts": dict(self.wait_timeouts),
                  **self.counters.as_dict(), **(extra or {})}
         (self.run_dir / "stats" / f"{self.out_name}.json").write_text(
             json.dumps(stats, indent=1, default=json_default))
@@ -157,6 +238,13 @@ class SeriesLog:
             else:
                 out[k] = np.array([np.nan if v is None else float(v) for v in vals])
         return out
+
+
+def max_rss_mb() -> float:
+    """Peak resident memory of this process (MB)."""
+    import resource
+
+    return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1)
 
 
 def json_default(x: Any) -> Any:

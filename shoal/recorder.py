@@ -8,7 +8,6 @@ latest clock. On stop it drains what is still arriving, then closes the file wit
 
 from __future__ import annotations
 
-import threading
 import time
 from pathlib import Path
 
@@ -32,18 +31,15 @@ class Recorder:
         self.foxglove = FoxgloveConverter(node.scenario) if node.scenario["recorder"]["foxglove"] \
             else None
         self.raw: dict[str, int] = {}
-        self.lock = threading.Lock()
         self.closed = False
         self.sim_ns = 0
         self.count = 0
         self.last_rx = time.monotonic()
 
     def on_sample(self, key: str, payload: bytes) -> None:
-        # written in the callback: a hand-off to a writer thread cost more (GIL ping-pong)
         self.last_rx = time.monotonic()
-        with self.lock:
-            if not self.closed:
-                self.write(key, payload, time.time_ns())
+        if not self.closed:
+            self.write(key, payload, time.time_ns())
 
     def write(self, key: str, payload: bytes, wall_ns: int) -> None:
         counters = self.node.counters
@@ -71,14 +67,13 @@ class Recorder:
                 self.json.write(topic, schema, body, t_ns, wall_ns)
 
     def drain(self) -> None:
-        """After stop: wait until nothing arrived for QUIET_S (at most DRAIN_CAP_S)."""
+        """After stop: keep writing until nothing arrived for QUIET_S (at most DRAIN_CAP_S)."""
         deadline = time.monotonic() + DRAIN_CAP_S
         while time.monotonic() < deadline and time.monotonic() - self.last_rx < QUIET_S:
-            time.sleep(0.05)
+            self.node.run_until(lambda: False, timeout=QUIET_S / 3, honour_stop=False)
 
     def close(self) -> None:
-        with self.lock:
-            self.closed = True
+        self.closed = True
         self.writer.finish()
         self.fh.close()
 
@@ -90,10 +85,9 @@ def main(node: Node) -> int:
     # a restarted recorder writes a new segment; the launcher merges them (shoal recover)
     name = f"run.{node.incarnation}.mcap" if node.incarnation else "run.mcap"
     rec = Recorder(node, node.run_dir / name)
-    node.bus.subscribe(node.keys.all, rec.on_sample)
+    node.subscribe_raw(node.keys.all, rec.on_sample)
     node.announce()
-    while not node.stop.wait(0.5):  # a timed wait keeps SIGTERM/SIGINT handling live
-        pass
+    node.run()
     rec.drain()
     rec.close()
     node.write_outputs(None, {"recorded": rec.count})

@@ -1,6 +1,6 @@
 """Zenoh sessions from one factory with safe defaults, behind a small Bus interface.
 
-Defaults (../shared/dependency-notes.md): peer mode, listen on tcp/127.0.0.1 only, multicast
+Defaults (docs/protocol.md): peer mode, listen on tcp/127.0.0.1 only, multicast
 scouting off, scouting delay 0, fast connect retry. Router endpoints (`--connect`) or client
 mode only by explicit option. `MemoryBus` is the in-process twin for unit tests and batch runs.
 """
@@ -146,10 +146,15 @@ class ZenohBus:
         pub.put(payload)
 
     def subscribe(self, key_expr: str, callback: Callback) -> Any:
+        """callback(key, payload) on Zenoh's network thread (`indirect=False`: no extra Python
+        thread per subscription). It must return at once: hand the payload over, nothing else
+        (zenoh-python: callbacks must neither block nor call Zenoh)."""
+
         def _cb(sample: zenoh.Sample) -> None:
             callback(str(sample.key_expr), sample.payload.to_bytes())
 
-        sub = self.session.declare_subscriber(key_expr, _cb)
+        sub = self.session.declare_subscriber(key_expr,
+                                              zenoh.handlers.Callback(_cb, indirect=False))
         self._keep.append(sub)
         return sub
 
@@ -165,7 +170,8 @@ class ZenohBus:
         def _cb(sample: zenoh.Sample) -> None:
             callback(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
 
-        sub = self.session.liveliness().declare_subscriber(key_expr, _cb, history=True)
+        sub = self.session.liveliness().declare_subscriber(
+            key_expr, zenoh.handlers.Callback(_cb, indirect=False), history=True)
         self._keep.append(sub)
         return sub
 

@@ -16,11 +16,14 @@ A vehicle that let one lockstep wait time out (frozen, hung) is not waited for a
 answers (any Command from it, even a late one), so one silent process costs the fleet one
 timeout, not one per tick. A vehicle whose agent's liveliness token comes back after vanishing
 (a restart) is timed until its first applied command: stats `rejoins` (docs/faults.md).
+
+Every deadline is accounted per vehicle (`simworld.deadline`, summary `deadline`): commands
+that missed their tick, their response time and the age of the command applied. The handlers
+(`on_*`) run on the process's main loop (`Node.run_until`), between the loop's own steps.
 """
 
 from __future__ import annotations
 
-import threading
 import time
 from typing import Any
 
@@ -28,6 +31,7 @@ import numpy as np
 
 from proto import Clock, Command, Event, FleetControl, Obstacles, TargetState, VehicleState
 from shoal.node import Node, SeriesLog
+from simworld.deadline import DeadlineStats
 from simworld.dynamics import FleetModel, GaussMarkovGust
 from simworld.perception import detect_from_scenario, obstacle_poses, obstacles_from_scenario
 from simworld.target import target_from_table
@@ -41,6 +45,7 @@ class World:
         self.node, sc = node, node.scenario
         self.run, w = sc["run"], sc["world"]
         self.ids = [v["id"] for v in sc["vehicles"]]
+        self.index = {vid: i for i, vid in enumerate(self.ids)}
         self.targets = [target_from_table(t, f"targets[{i}]") for i, t in enumerate(sc["targets"])]
         self.target_ids = [int(t.get("id", i + 1)) for i, t in enumerate(sc["targets"])]
         self.report_period = [1.0 / float(t.get("report_rate", 1.0)) for t in sc["targets"]]
@@ -83,7 +88,8 @@ class World:
         self.alive: set[str] = set()
         self.tick = -1
         self.cmds: dict[int, Command] = {}
-        self.cond = threading.Condition()
+        self.tick_wall = 0.0  # wall time state `tick` went out
+        self.deadline = DeadlineStats(self.ids, self.ticks, self.dt)
         self.paused = False
         self.log = SeriesLog()
         self.unresponsive: set[int] = set()
@@ -92,43 +98,38 @@ class World:
         self.rejoining: dict[int, float] = {}  # vid -> sim t its token came back
         self.rejoins: list[dict[str, Any]] = []
 
-    # --- callbacks (Zenoh threads): decode already done by Node, keep them short ---
+    # --- handlers (on the main loop): decode already done by Node ---
     def on_cmd(self, key: str, msg: Command) -> None:
-        with self.cond:
-            if msg.id not in self.ids:
-                return
-            self.unresponsive.discard(msg.id)  # it answers again: wait for it again
-            if msg.tick != self.tick:
-                self.late_commands += 1
-                return
-            self.cmds[msg.id] = msg
-            if self._all_in():
-                self.cond.notify_all()
+        i = self.index.get(msg.id)
+        if i is None:
+            return
+        self.unresponsive.discard(msg.id)  # it answers again: wait for it again
+        if msg.tick != self.tick:
+            self.late_commands += 1
+            return
+        self.cmds[msg.id] = msg
+        self.deadline.answered(msg.tick, i, time.monotonic() - self.tick_wall)
 
     def on_alive(self, key: str, up: bool) -> None:
         role_id = "/".join(key.split("/")[-2:])
-        with self.cond:
-            (self.alive.add if up else self.alive.discard)(role_id)
-            role, _, ident = role_id.partition("/")
-            if role == "agent" and ident.isdigit() and int(ident) in self.ids:
-                vid = int(ident)
-                if not up:
-                    self.down.add(vid)
-                elif vid in self.down:
-                    self.down.discard(vid)
-                    self.unresponsive.discard(vid)
-                    self.rejoining[vid] = max(self.tick, 0) * self.dt
-            self.cond.notify_all()
+        (self.alive.add if up else self.alive.discard)(role_id)
+        role, _, ident = role_id.partition("/")
+        if role == "agent" and ident.isdigit() and int(ident) in self.index:
+            vid = int(ident)
+            if not up:
+                self.down.add(vid)
+            elif vid in self.down:
+                self.down.discard(vid)
+                self.unresponsive.discard(vid)
+                self.rejoining[vid] = max(self.tick, 0) * self.dt
 
     def on_control(self, key: str, msg: FleetControl) -> None:
-        with self.cond:
-            if msg.action == "pause":
-                self.paused = True
-            elif msg.action == "resume":
-                self.paused = False
-            elif msg.action == "stop":
-                self.node.stop.set()
-            self.cond.notify_all()
+        if msg.action == "pause":
+            self.paused = True
+        elif msg.action == "resume":
+            self.paused = False
+        elif msg.action == "stop":
+            self.node.stop.set()
         self.event("info", f"fleet {msg.action} requested by {msg.source or 'unknown'}")
 
     def _live_agents(self) -> set[int]:
@@ -145,16 +146,11 @@ class World:
                                 text=text))
 
     def wait_startup(self) -> bool:
-        deadline = time.monotonic() + STARTUP_TIMEOUT_S
         need = {f"agent/{vid}" for vid in self.ids} | set(self.wait_for)
-        with self.cond:
-            while not need <= self.alive:
-                left = deadline - time.monotonic()
-                if left <= 0 or self.node.stop.is_set():
-                    missing = ", ".join(sorted(need - self.alive))
-                    print(f"world: processes never came up: {missing}", flush=True)
-                    return False
-                self.cond.wait(min(left, 0.5))
+        if not self.node.run_until(lambda: need <= self.alive, STARTUP_TIMEOUT_S):
+            missing = ", ".join(sorted(need - self.alive))
+            print(f"world: processes never came up: {missing}", flush=True)
+            return False
         return True
 
     def measured(self, i: int) -> tuple[list[float], list[float]]:
@@ -184,6 +180,7 @@ class World:
                     self.node.publish(keys.obstacles, Obstacles(t=t, ids=sorted(det),
                                                                 corners=corners, observer=vid))
                     pre[vid] += 1
+        self.tick_wall = time.monotonic()
         for i, vid in enumerate(self.ids):
             pose, vel = self.measured(i)
             self.node.publish(keys.state(vid), VehicleState(id=vid, tick=k, t=t, pose=pose,
@@ -192,6 +189,7 @@ class World:
 
     def apply_commands(self, t: float) -> None:
         hold = self.node.scenario["world"]["failsafe_hold_s"]
+        self.deadline.applied(self.tick, np.array([vid in self.cmds for vid in self.ids]))
         for i, vid in enumerate(self.ids):
             cmd = self.cmds.get(vid)
             if cmd is not None:
@@ -236,37 +234,34 @@ class World:
     def run_loop(self) -> None:
         realtime = self.run["mode"] == "realtime"
         timeout = self.run["lockstep_timeout"]
+        run_until = self.node.run_until
+        stop = self.node.stop
         wall0 = self.wall0 = time.monotonic()
+        k = 0
         for k in range(self.ticks + 1):
             t = k * self.dt
             wall0 += self.hold(k)
-            with self.cond:
-                self.tick = k
-                self.cmds = {}
-            if self.node.stop.is_set():
+            self.tick = k
+            self.cmds = {}
+            if stop.is_set():
                 break
+            if realtime and time.monotonic() - (wall0 + k * self.dt) > self.dt:
+                self.deadline.overruns += 1  # the world itself is a period behind the wall
             self.log.append(t=t, pose=self.x[:, :3].ravel().copy(),
                             vel=self.x[:, 3:5].ravel().copy())
             self.publish_tick(k, t)
             if k == self.ticks and realtime:
                 break
-            if realtime:
-                target = wall0 + (k + 1) * self.dt
-                while (left := target - time.monotonic()) > 0 and not self.node.stop.is_set():
-                    time.sleep(min(left, 0.05))
-                with self.cond:
-                    self.tick = k  # accept the latest commands for this tick
-            else:
-                with self.cond:
-                    if not self.cond.wait_for(lambda: self._all_in() or self.node.stop.is_set(),
-                                              timeout):
-                        self.timeouts += 1
-                        self.unresponsive |= self._live_agents() - set(self.cmds)
-            if k == self.ticks or self.node.stop.is_set():  # the last tick is answered (and
+            if realtime:  # take commands until the tick's wall time, then the latest ones
+                run_until(lambda: False, max(0.0, wall0 + (k + 1) * self.dt - time.monotonic()))
+            elif not run_until(self._all_in, timeout) and not stop.is_set():
+                self.timeouts += 1
+                self.node.wait_timeouts["commands"] += 1
+                self.unresponsive |= self._live_agents() - set(self.cmds)
+            if k == self.ticks or stop.is_set():  # the last tick is answered (and
                 break  # logged) too, not integrated; a stop request is not a silent vehicle
-            with self.cond:
-                self.apply_commands(t)
-                self.tick = -1
+            self.apply_commands(t)
+            self.tick = -1
             self.integrate(t)
         self.loop_wall_s = time.monotonic() - wall0
         self.node.publish(self.node.keys.clock,
@@ -279,11 +274,10 @@ class World:
         held, which realtime mode adds to its schedule (no catch-up burst after a resume)."""
         held0 = time.monotonic()
         last = max(k - 1, 0)
-        with self.cond:
-            while self.paused and not self.node.stop.is_set():
-                self.node.publish(self.node.keys.clock,
-                                  Clock(tick=last, t=last * self.dt, dt=self.dt, paused=True))
-                self.cond.wait(PAUSED_CLOCK_S)
+        while self.paused and not self.node.stop.is_set():
+            self.node.publish(self.node.keys.clock,
+                              Clock(tick=last, t=last * self.dt, dt=self.dt, paused=True))
+            self.node.run_until(lambda: not self.paused, PAUSED_CLOCK_S)
         return time.monotonic() - held0
 
     def outputs(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
@@ -298,6 +292,7 @@ class World:
                                        strict=True)),
             "late_commands": self.late_commands,
             "lockstep_timeouts": self.timeouts,
+            "deadline": self.deadline.summary(),
             "rejoins": self.rejoins,
             "loop_wall_s": getattr(self, "loop_wall_s", 0.0),
             "safety": self.monitor.summary() if self.monitor is not None else None,
@@ -309,7 +304,7 @@ def main(node: Node, wait_for: list[str]) -> int:
     world = World(node, wait_for)
     node.subscribe(node.keys.cmd("*"), Command, world.on_cmd)
     node.subscribe(node.keys.control, FleetControl, world.on_control)
-    node.bus.watch_alive(node.keys.alive_all, world.on_alive)
+    node.watch_alive(node.keys.alive_all, world.on_alive)
     node.announce()
     if not world.wait_startup():
         node.write_outputs(None, {"error": "startup timeout"})

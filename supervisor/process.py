@@ -8,7 +8,6 @@ published at supervisor.rate (sim time) and at once when it changes.
 
 from __future__ import annotations
 
-import threading
 from typing import Any
 
 from proto import Diagnostics, Event, Priorities
@@ -34,53 +33,45 @@ class Supervisor:
         self.seq = 0
         self.changes: list[dict[str, Any]] = []
         self.alive_log: list[dict[str, Any]] = []
-        self.lock = threading.Lock()
 
     def on_diag(self, key: str, msg: Diagnostics) -> None:
         if msg.id not in self.reports:
             return
-        with self.lock:
-            report = set(msg.active) | set(msg.active_gamma)
-            self.dirty |= report != self.reports[msg.id]
-            self.reports[msg.id] = report
-            self.ticks[msg.id] = max(self.ticks[msg.id], msg.tick)
-            # compute on whole ticks only: a graph mixing tick k and k-1 reports flickers
-            # (measured: a swap and its undo at the same t); a silent vehicle stops blocking
-            # after STALE_TICKS
-            complete = min(self.ticks.values()) >= msg.tick \
-                or msg.tick - min(self.ticks.values()) > STALE_TICKS
-            run = complete and (self.dirty or msg.t + 1e-9 >= self.next_t)
-            if run:
-                self.dirty = False
-        if run:
+        report = set(msg.active) | set(msg.active_gamma)
+        self.dirty |= report != self.reports[msg.id]
+        self.reports[msg.id] = report
+        self.ticks[msg.id] = max(self.ticks[msg.id], msg.tick)
+        # compute on whole ticks only: a graph mixing tick k and k-1 reports flickers
+        # (measured: a swap and its undo at the same t); a silent vehicle stops blocking
+        # after STALE_TICKS
+        complete = min(self.ticks.values()) >= msg.tick \
+            or msg.tick - min(self.ticks.values()) > STALE_TICKS
+        if complete and (self.dirty or msg.t + 1e-9 >= self.next_t):
+            self.dirty = False
             self.update(msg.t)
 
     def on_alive(self, key: str, up: bool) -> None:
         role = "/".join(key.split("/")[-2:])
-        with self.lock:
-            self.alive_log.append({"who": role, "alive": up})
+        self.alive_log.append({"who": role, "alive": up})
 
     def update(self, t: float) -> None:
         """Recompute the vector; publish it when it changed or is due (sim time t)."""
-        with self.lock:
-            if self.gate:
-                graph = consistency_graph(self.reports, self.ids)
-                vector = consistent_priorities(self.desired, graph)
-            else:
-                vector = dict(self.desired)
-            changed = vector != self.current
-            due = t + 1e-9 >= self.next_t
-            if changed:
-                self.changes.append({"t": t, "priorities": {str(k): v for k, v in
-                                                                 vector.items()}})
-                self.current = vector
-            if not (changed or due):
-                return
-            if due:
-                self.next_t = t + self.period
-            self.seq += 1
-            out = Priorities(t=t, priorities={str(k): v for k, v in vector.items()},
-                             seq=self.seq)
+        if self.gate:
+            graph = consistency_graph(self.reports, self.ids)
+            vector = consistent_priorities(self.desired, graph)
+        else:
+            vector = dict(self.desired)
+        changed = vector != self.current
+        due = t + 1e-9 >= self.next_t
+        if changed:
+            self.changes.append({"t": t, "priorities": {str(k): v for k, v in vector.items()}})
+            self.current = vector
+        if not (changed or due):
+            return
+        if due:
+            self.next_t = t + self.period
+        self.seq += 1
+        out = Priorities(t=t, priorities={str(k): v for k, v in vector.items()}, seq=self.seq)
         self.node.publish(self.node.keys.priorities, out)
         if changed:
             self.node.publish(self.node.keys.events, Event(
@@ -91,9 +82,8 @@ class Supervisor:
 def main(node: Node) -> int:
     sup = Supervisor(node)
     node.subscribe(node.keys.diag("*"), Diagnostics, sup.on_diag)
-    node.bus.watch_alive(node.keys.alive_all, sup.on_alive)
+    node.watch_alive(node.keys.alive_all, sup.on_alive)
     node.announce()
-    node.stop.wait()
-    with sup.lock:
-        node.write_outputs(None, {"priority_changes": sup.changes, "liveliness": sup.alive_log})
+    node.run()
+    node.write_outputs(None, {"priority_changes": sup.changes, "liveliness": sup.alive_log})
     return 0
