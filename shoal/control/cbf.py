@@ -29,6 +29,7 @@ says status "fallback".
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,7 +37,7 @@ import numpy as np
 from shoal.control.pf import delta_eps, offset_point, rot
 from shoal.control.qp import solve_qp
 from shoal.geometry.ellipse import Ellipse, pair_barrier
-from shoal.geometry.lanes import SplineCurve, lane_barrier
+from shoal.geometry.lanes import SplineCurve, lane_barriers
 
 ACTIVE_TOL = 1e-6  # a row with a.u + b below this is reported active
 
@@ -124,10 +125,13 @@ def stale_vehicle_rows(pose: np.ndarray, axes: np.ndarray,
 def lane_rows(pose: np.ndarray, axes: np.ndarray, lanes: dict[int, SplineCurve],
               beta: float, h_margin: float = 0.0) -> list[BarrierRow]:
     """(4.21)-(4.22): hs_ik dot + beta (hs_ik - h_margin) >= 0."""
+    if not lanes:
+        return []
+    c, s = math.cos(float(pose[2])), math.sin(float(pose[2]))
     rows = []
-    for lid, curve in lanes.items():
-        lb = lane_barrier(curve, pose, axes)
-        rows.append(BarrierRow(lb.row(pose[2]), beta * (lb.h - h_margin), lb.h, lid, "lane"))
+    for lid, lb in zip(lanes, lane_barriers(tuple(lanes.values()), pose, axes), strict=True):
+        a = np.array([float(lb.dh_dp[0]) * c + float(lb.dh_dp[1]) * s, lb.dh_dphi])  # (4.21)
+        rows.append(BarrierRow(a, beta * (lb.h - h_margin), lb.h, lid, "lane"))
     return rows
 
 

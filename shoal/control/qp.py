@@ -3,8 +3,8 @@
 piqp form: min 1/2 x'Px + c'x  s.t.  h_l <= Gx <= h_u,  x_l <= x <= x_u.
 piqp traps (../shared/dependency-notes.md): arguments by keyword only; shapes checked here
 (piqp does not raise on a wrong shape); `solve` only after a successful `setup`; the status is
-always checked (an infeasible problem returns a finite, meaningless x); NaN input is rejected
-here instead of reaching the solver.
+always checked (an infeasible problem returns a finite, meaningless x); NaN input (also a NaN
+bound) is rejected here instead of reaching the solver.
 """
 
 from __future__ import annotations
@@ -36,15 +36,19 @@ def solve_qp(P: np.ndarray, c: np.ndarray, G: np.ndarray | None = None,
              h_u: np.ndarray | None = None, h_l: np.ndarray | None = None,
              x_l: np.ndarray | None = None, x_u: np.ndarray | None = None,
              eps_abs: float = 1e-9, eps_rel: float = 1e-9) -> QPResult:
-    """Solve one dense QP. Never raises on numerical trouble; read `status`."""
+    """Solve one dense QP. Never raises on numerical trouble; read `status`.
+
+    Rejected as "invalid_input" before piqp sees them: a wrong shape, a non-finite entry of P,
+    c or G, a NaN bound (infinite bounds are allowed)."""
     t0 = time.perf_counter()
     P = np.atleast_2d(np.asarray(P, float))
     c = np.asarray(c, float).ravel()
     n = c.size
-    arrays = [P, c]
     if P.shape != (n, n):
         return QPResult(None, "invalid_input", 0.0)
     kw: dict[str, np.ndarray] = {"P": P, "c": c}
+    data = [P.ravel(), c]  # must be finite
+    bounds = []  # may be +-inf, never NaN
     if G is not None:
         G = np.atleast_2d(np.asarray(G, float))
         m = G.shape[0]
@@ -54,21 +58,25 @@ def solve_qp(P: np.ndarray, c: np.ndarray, G: np.ndarray | None = None,
         hl = np.full(m, -np.inf) if h_l is None else np.asarray(h_l, float).ravel()
         if hu.shape != (m,) or hl.shape != (m,):
             return QPResult(None, "invalid_input", 0.0)
-        arrays += [G, hu[np.isfinite(hu)], hl[np.isfinite(hl)]]
+        data.append(G.ravel())
+        bounds += [hu, hl]
         kw.update(G=G, h_u=hu, h_l=hl)
     for name, b in (("x_l", x_l), ("x_u", x_u)):
         if b is not None:
             b = np.asarray(b, float).ravel()
             if b.shape != (n,):
                 return QPResult(None, "invalid_input", 0.0)
-            arrays.append(b[np.isfinite(b)])
+            bounds.append(b)
             kw[name] = b
-    if not all(np.all(np.isfinite(a)) for a in arrays):
+    # one check per kind on the concatenation: per-array checks cost more than the solve
+    if not np.isfinite(np.concatenate(data)).all() or (
+            bounds and np.isnan(np.concatenate(bounds)).any()):
         return QPResult(None, "invalid_input", 0.0)
     solver = piqp.DenseSolver()
-    solver.settings.eps_abs = eps_abs
-    solver.settings.eps_rel = eps_rel
-    solver.settings.verbose = False
+    settings = solver.settings
+    settings.eps_abs = eps_abs
+    settings.eps_rel = eps_rel
+    settings.verbose = False
     try:
         solver.setup(**kw)
     except Exception:  # piqp raises ValueError/RuntimeError on rejected data
@@ -76,8 +84,9 @@ def solve_qp(P: np.ndarray, c: np.ndarray, G: np.ndarray | None = None,
     status = solver.solve()
     dt = (time.perf_counter() - t0) * 1e6
     name = _STATUS.get(status, "error")
-    x = np.array(solver.result.x, float)
-    if name == "solved" and not np.all(np.isfinite(x)):
+    result = solver.result
+    x = np.array(result.x, float)
+    if name == "solved" and not np.isfinite(x).all():
         name = "error"
-    iters = int(getattr(solver.result.info, "iter", 0))
+    iters = int(getattr(result.info, "iter", 0))
     return QPResult(x if name == "solved" else None, name, dt, iters)

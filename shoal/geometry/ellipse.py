@@ -10,6 +10,7 @@ candidates are found at once (`trig_quadratic_min`) and the minimum over them is
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +25,22 @@ def ellipse_matrix(angle: float, axes: np.ndarray) -> np.ndarray:
     """H = R(angle) diag(1/a^2, 1/b^2) R(angle)'  (4.8)."""
     r = rot(angle)
     return r @ np.diag([1.0 / axes[0] ** 2, 1.0 / axes[1] ** 2]) @ r.T
+
+
+def quadratic_form(angle: float, a: float, b: float) -> tuple[float, float, float]:
+    """(H11, H12, H22) of H = R(angle) diag(1/a^2, 1/b^2) R(angle)' (4.8), in plain floats
+    (the controllers' hot path; `ellipse_matrix` is the same matrix as an array)."""
+    c, s = math.cos(angle), math.sin(angle)
+    ia, ib = 1.0 / (a * a), 1.0 / (b * b)
+    return c * ia * c + s * ib * s, c * ia * s - s * ib * c, s * ia * s + c * ib * c
+
+
+def dh_dphi_xy(dx: float, dy: float, angle: float, a: float, b: float) -> float:
+    """(4.10) for delta = (dx, dy) in plain floats: R [[0,1],[1,0]] R' = [[-sin 2phi, cos 2phi],
+    [cos 2phi, sin 2phi]], so delta' R swap R' delta = 2 cos(2 phi) dx dy - sin(2 phi) (dx^2 -
+    dy^2)."""
+    s2, c2 = math.sin(2.0 * angle), math.cos(2.0 * angle)
+    return 0.5 * (1.0 / (a * a) - 1.0 / (b * b)) * (2.0 * c2 * dx * dy - s2 * (dx * dx - dy * dy))
 
 
 @dataclass(frozen=True)
@@ -119,36 +136,62 @@ def trig_quadratic_min(K: np.ndarray, k: np.ndarray, k0: float) -> tuple[float, 
     candidate only gives a larger f), plus a few fixed angles; the best is Newton-polished.
     Returns (f_min, rho_min).
     """
-    A, B = 0.5 * (K[1, 1] - K[0, 0]), K[0, 1]
-    C, D = k[1], -k[0]
-    coeffs = np.array([A / 2j + B / 2, C / 2 + D / 2j, 0.0, C / 2 - D / 2j, -A / 2j + B / 2])
-    scale = np.max(np.abs(coeffs))
-    cands = [0.0, 0.5 * np.pi, np.pi, 1.5 * np.pi]
+    return _trig_min(float(K[0, 0]), float(K[0, 1]), float(K[1, 1]), float(k[0]), float(k[1]),
+                     float(k0))
+
+
+_FIXED = (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)
+
+
+def _trig_min(k00: float, k01: float, k11: float, g0: float, g1: float, g: float
+              ) -> tuple[float, float]:
+    """`trig_quadratic_min` for K = [[k00, k01], [k01, k11]], k = [g0, g1], k0 = g, in plain
+    floats but for one eigenvalue call on the quartic's companion matrix (as numpy's `roots`
+    builds it)."""
+    A, B = 0.5 * (k11 - k00), k01
+    C, D = g1, -g0
+    # z^2 f' in z = exp(i rho), highest power first: A/2j + B/2, C/2 + D/2j, 0, C/2 - D/2j,
+    # -A/2j + B/2
+    coeffs = (complex(0.5 * B, -0.5 * A), complex(0.5 * C, -0.5 * D), 0j,
+              complex(0.5 * C, 0.5 * D), complex(0.5 * B, 0.5 * A))
+    scale = max(abs(z) for z in coeffs)
+    cands = list(_FIXED)
     if scale > 1e-300:
-        c = coeffs / scale
-        nz = np.flatnonzero(np.abs(c) > 1e-13)
-        if nz.size and nz[0] < 4:
-            cands.extend(np.angle(np.roots(c[nz[0]:])))
-    rho = np.asarray(cands, float)
+        c = [z / scale for z in coeffs]
+        first = next((i for i, z in enumerate(c) if abs(z) > 1e-13), None)
+        if first is not None and first < 4:
+            p = c[first:]
+            while p and p[-1] == 0:  # trailing zeros: roots at z = 0 (angle 0, a candidate)
+                p.pop()
+            if len(p) > 1:
+                n = len(p) - 1
+                comp = np.zeros((n, n), complex)
+                comp[0] = [-z / p[0] for z in p[1:]]
+                comp[np.arange(1, n), np.arange(n - 1)] = 1.0
+                cands.extend(np.angle(np.linalg.eigvals(comp)).tolist())
 
-    def f(r: np.ndarray) -> np.ndarray:
-        s = np.stack([np.cos(r), np.sin(r)])
-        return 0.5 * np.einsum("i...,ij,j...->...", s, K, s) + k @ s + k0
+    def f(r: float) -> float:
+        cr, sr = math.cos(r), math.sin(r)
+        return 0.5 * (k00 * cr * cr + 2.0 * k01 * cr * sr + k11 * sr * sr) + g0 * cr + g1 * sr + g
 
-    r = float(rho[np.argmin(f(rho))])
+    vals = [f(r) for r in cands]
+    r = cands[vals.index(min(vals))]
+    fr = f(r)
     for _ in range(3):  # Newton on f'(rho) = 0 around the global candidate
-        d1 = A * np.sin(2 * r) + B * np.cos(2 * r) + C * np.cos(r) + D * np.sin(r)
-        d2 = 2 * A * np.cos(2 * r) - 2 * B * np.sin(2 * r) - C * np.sin(r) + D * np.cos(r)
+        s1, c1, s2, c2 = math.sin(r), math.cos(r), math.sin(2 * r), math.cos(2 * r)
+        d1 = A * s2 + B * c2 + C * c1 + D * s1
+        d2 = 2 * A * c2 - 2 * B * s2 - C * s1 + D * c1
         if d2 <= 1e-12:
             break
         step = d1 / d2
         if abs(step) > 0.1:
             break
         r_new = r - step
-        if f(np.array([r_new]))[0] > f(np.array([r]))[0]:
+        f_new = f(r_new)
+        if f_new > fr:
             break
-        r = r_new
-    return float(f(np.array([r]))[0]), r
+        r, fr = r_new, f_new
+    return fr, r
 
 
 def dh_dphi(delta: np.ndarray, angle: float, axes: np.ndarray) -> float:
@@ -181,17 +224,29 @@ class PairBarrier:
 def pair_barrier(pose_i: np.ndarray, axes_i: np.ndarray, pose_j: np.ndarray,
                  axes_j: np.ndarray) -> PairBarrier:
     """h_ij = min_rho h_i(E_j(rho)) (4.11), ellipses centred at the poses' [x, y]."""
-    axes_i, axes_j = np.asarray(axes_i, float), np.asarray(axes_j, float)
-    H = ellipse_matrix(pose_i[2], axes_i)
-    A = rot(pose_j[2]) @ np.diag(axes_j)  # E_j(rho) - p_i = c + A s
-    c = np.asarray(pose_j[:2], float) - np.asarray(pose_i[:2], float)
-    h, rho = trig_quadratic_min(A.T @ H @ A, A.T @ H @ c, 0.5 * c @ H @ c - 0.5)
-    local = np.array([axes_j[0] * np.cos(rho), axes_j[1] * np.sin(rho)])
-    delta = c + rot(pose_j[2]) @ local  # delta_i* = E_j(rho*) - p_i
-    g = H @ delta
-    dE_dphij = rot(pose_j[2]) @ S @ local  # (4.14)
-    return PairBarrier(h=h, rho=rho, dh_dpi=-g, dh_dphii=dh_dphi(delta, pose_i[2], axes_i),
-                       dh_dpj=g, dh_dphij=float(dE_dphij @ g))  # (4.15)-(4.16)
+    ai, bi = float(axes_i[0]), float(axes_i[1])
+    aj, bj = float(axes_j[0]), float(axes_j[1])
+    phi_i, phi_j = float(pose_i[2]), float(pose_j[2])
+    h00, h01, h11 = quadratic_form(phi_i, ai, bi)  # H_i (4.8)
+    cj, sj = math.cos(phi_j), math.sin(phi_j)
+    # A = R(phi_j) diag(a_j, b_j): E_j(rho) - p_i = c + A s
+    a00, a01, a10, a11 = cj * aj, -sj * bj, sj * aj, cj * bj
+    cx, cy = float(pose_j[0]) - float(pose_i[0]), float(pose_j[1]) - float(pose_i[1])
+    ha00, ha01 = h00 * a00 + h01 * a10, h00 * a01 + h01 * a11  # H A
+    ha10, ha11 = h01 * a00 + h11 * a10, h01 * a01 + h11 * a11
+    hcx, hcy = h00 * cx + h01 * cy, h01 * cx + h11 * cy  # H c
+    k00 = a00 * ha00 + a10 * ha10  # A' H A
+    k01 = a00 * ha01 + a10 * ha11
+    k11 = a01 * ha01 + a11 * ha11
+    h, rho = _trig_min(k00, k01, k11, a00 * hcx + a10 * hcy, a01 * hcx + a11 * hcy,
+                       0.5 * (cx * hcx + cy * hcy) - 0.5)
+    lx, ly = aj * math.cos(rho), bj * math.sin(rho)
+    dx, dy = cx + cj * lx - sj * ly, cy + sj * lx + cj * ly  # delta_i* = E_j(rho*) - p_i
+    gx, gy = h00 * dx + h01 * dy, h01 * dx + h11 * dy  # g = H delta
+    ex, ey = -sj * lx - cj * ly, cj * lx - sj * ly  # dE_j/dphi_j = R(phi_j) S local (4.14)
+    return PairBarrier(h=h, rho=rho, dh_dpi=np.array([-gx, -gy]),
+                       dh_dphii=dh_dphi_xy(dx, dy, phi_i, ai, bi),
+                       dh_dpj=np.array([gx, gy]), dh_dphij=ex * gx + ey * gy)  # (4.15)-(4.16)
 
 
 def overlap(e1: Ellipse, e2: Ellipse) -> bool:

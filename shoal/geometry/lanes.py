@@ -8,16 +8,16 @@ are found at once (eigenvalues of the stacked companion matrices), so the minimu
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.polynomial import polynomial as npoly
 from scipy.interpolate import BSpline, PPoly
 from scipy.optimize import minimize_scalar
 
 from shoal.errors import ScenarioError
-from shoal.geometry.ellipse import Ellipse, dh_dphi, ellipse_matrix, point_distance
+from shoal.geometry.ellipse import Ellipse, dh_dphi_xy, point_distance, quadratic_form
 from shoal.geometry.paths import clamped_knots
 
 
@@ -40,6 +40,9 @@ class SplineCurve:
         self.xy = np.array([np.convolve(a, b) for a, b in zip(cx, cy, strict=True)])
         self.yy = np.array([np.convolve(b, b) for b in cy])
         self.domain = (float(t[k]), float(t[-k - 1]))
+        # broad phase: a disc per span that holds the span (its Bezier control points' hull)
+        self._disc_c, self._disc_r = _span_discs(cx, cy, self.width)
+        self._table: SpanTable | None = None
 
     @staticmethod
     def from_control_points(control_points: Any, degree: int) -> SplineCurve:
@@ -56,30 +59,156 @@ class SplineCurve:
     def min_quadratic(self, H: np.ndarray, center: np.ndarray) -> tuple[float, float]:
         """Global min over rho of 1/2 (B(rho) - center)' H (B(rho) - center) - 1/2 (4.19).
         Returns (h_min, rho_min)."""
-        px, py = center
-        one = np.zeros_like(self.xx)
+        if self._table is None:
+            self._table = SpanTable((self,))
+        m = self._table.minima(float(H[0, 0]), float(H[0, 1]), float(H[1, 1]),
+                               float(center[0]), float(center[1]))[0]
+        return m.h, m.rho
+
+
+@dataclass(frozen=True)
+class SpanMinimum:
+    """The minimum of (4.19) over one curve: value, minimiser, and the point B(rho*)."""
+
+    h: float
+    rho: float
+    x: float
+    y: float
+
+
+class SpanTable:
+    """The spans of several curves stacked, for the minima of (4.19) over each at once.
+
+    On each span, h(B(rho)) is a polynomial of degree 2k in the local parameter; its minimum is
+    at a span end or at a real root of its derivative in the span. The span polynomials of
+    all curves come from one matrix product, the derivative roots of all spans of one degree
+    from one batched eigenvalue call on their companion matrices (built as numpy's
+    `polyroots` builds them).
+
+    Broad phase, exact: with lam the smaller eigenvalue of H, h >= lam |B - center|^2 / 2 -
+    1/2, and span j lies in its disc (centre c_j, radius r_j), so h >= lb_j = lam max(0,
+    |c_j - center| - r_j)^2 / 2 - 1/2 on it. A span whose lb_j is above a value its curve
+    already attains (a span start) holds neither the minimum nor a tie with it, and its
+    candidates are not computed; the candidates left, in their order (starts, ends, roots by
+    span), give the minimum and minimiser of all candidates. A second, tighter phase on the
+    spans left: the Bernstein coefficients b of a span's polynomial bound it from below
+    (convex hull property), b_0 and b_last are its values at the span ends, and diff(b) are
+    (up to a positive factor) the Bernstein coefficients of its derivative, so a span with
+    min b above the least value attained, or with diff(b) all of one sign (monotone: no
+    stationary point inside), needs no roots."""
+
+    def __init__(self, curves: tuple[SplineCurve, ...]) -> None:
+        self.curves = curves
+        n = max(c.xx.shape[1] for c in curves)  # degree 2k + 1 coefficients, padded
+        sizes = [len(c.start) for c in curves]
+        self.first = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(int)
+        self.curve_of = np.repeat(np.arange(len(curves)), sizes)
+        self.start = np.concatenate([c.start for c in curves])
+        self.width = np.concatenate([c.width for c in curves])
+        cat = lambda name: np.concatenate([_pad(getattr(c, name), n) for c in curves])
+        xx, xy, yy, x, y = cat("xx"), cat("xy"), cat("yy"), cat("cx"), cat("cy")
+        one = np.zeros_like(xx)
         one[:, 0] = 1.0
-        x = _pad(self.cx, self.xx.shape[1])
-        y = _pad(self.cy, self.xx.shape[1])
-        # (x - px)^2 H11 + 2 (x - px)(y - py) H12 + (y - py)^2 H22, as polynomials per span
-        q = (H[0, 0] * (self.xx - 2 * px * x + px**2 * one)
-             + 2 * H[0, 1] * (self.xy - py * x - px * y + px * py * one)
-             + H[1, 1] * (self.yy - 2 * py * y + py**2 * one))
-        poly = 0.5 * q - 0.5 * one
-        cands_span, cands_t = [], []
-        n = len(self.start)
-        cands_span.extend(range(n))
-        cands_t.extend([0.0] * n)
-        cands_span.extend(range(n))
-        cands_t.extend(self.width)
-        for j, t in _span_roots(poly, self.width):
-            cands_span.append(j)
-            cands_t.append(t)
-        js = np.asarray(cands_span)
-        ts = np.asarray(cands_t)
-        vals = _polyval_rows(poly[js], ts)
-        best = int(np.argmin(vals))
-        return float(vals[best]), float(self.start[js[best]] + ts[best])
+        # span polynomial = w @ basis, w = [h00/2, h01, h11/2, -(H p)_x, -(H p)_y, p'Hp/2 - 1/2]
+        self.basis = np.stack([xx, xy, yy, x, y, one]).reshape(6, -1)
+        self.n = n
+        self.x, self.y = x, y
+        self.deriv = np.arange(1, n, dtype=float)
+        self.exps = np.arange(n)
+        self.powers = self.width[:, None] ** np.arange(n)  # local parameter -> [0, 1]
+        # power basis on [0, 1] -> Bernstein basis: b_j = sum_i<=j C(j, i) / C(n-1, i) a_i
+        self.conv_t = np.array([[math.comb(j, i) / math.comb(n - 1, i) if i <= j else 0.0
+                                 for j in range(n)] for i in range(n)])
+        self.disc_c = np.concatenate([c._disc_c for c in curves])
+        self.disc_r = np.concatenate([c._disc_r for c in curves])
+
+    def minima(self, h00: float, h01: float, h11: float, px: float, py: float
+               ) -> list[SpanMinimum]:
+        """Per curve, the global minimum over rho of 1/2 (B(rho) - p)' H (B(rho) - p) - 1/2
+        for H = [[h00, h01], [h01, h11]] and p = (px, py) (4.19)."""
+        hpx, hpy = h00 * px + h01 * py, h01 * px + h11 * py
+        w = np.array([0.5 * h00, h01, 0.5 * h11, -hpx, -hpy, 0.5 * (px * hpx + py * hpy) - 0.5])
+        poly = (w @ self.basis).reshape(-1, self.n)
+        best = np.minimum.reduceat(poly[:, 0], self.first)  # per curve, at the span starts
+        half_tr, disc = 0.5 * (h00 + h11), math.hypot(0.5 * (h00 - h11), h01)
+        lam = (half_tr - disc) * (1.0 - 1e-12)  # rounding of lam: err towards a lower bound
+        if lam > 0:
+            gap = np.maximum(np.hypot(self.disc_c[:, 0] - px, self.disc_c[:, 1] - py)
+                             - self.disc_r, 0.0)
+            bound = best[self.curve_of]
+            keep = np.flatnonzero(0.5 * lam * gap * gap - 0.5
+                                  <= bound + 1e-9 * (1.0 + np.abs(bound)))
+        else:  # H not positive definite: no bound, every span
+            keep = np.arange(len(self.start))
+        # second broad phase (class docstring): Bernstein coefficients of the spans left
+        pk, width = poly[keep], self.width[keep]
+        bern = (pk * self.powers[keep]) @ self.conv_t
+        ends = bern[:, -1]
+        np.minimum.at(best, self.curve_of[keep], ends)  # per curve, least start or end
+        bound = best[self.curve_of[keep]]
+        # a stationary point inside needs a sign change of the derivative, whose Bernstein
+        # coefficients are proportional to diff(bern): monotone spans (all of one sign, by
+        # more than rounding) have none
+        slope = np.diff(bern, axis=1)
+        tol = 1e-12 * np.abs(bern).max(axis=1)
+        monotone = (slope > tol[:, None]).all(axis=1) | (slope < -tol[:, None]).all(axis=1)
+        inner = np.flatnonzero((bern.min(axis=1) <= bound + 1e-9 * (1.0 + np.abs(bound)))
+                               & ~monotone)
+        rows, roots = _span_roots(pk[inner], width[inner], self.deriv)
+        rows = inner[rows]
+        nk = len(keep)
+        local = np.arange(nk)
+        cand_row = np.concatenate([local, local, rows])
+        cand_t = np.concatenate([np.zeros(nk), width, roots])
+        vals = np.concatenate([pk[:, 0], ends,
+                               np.einsum("ij,ij->i", pk[rows], roots[:, None] ** self.exps)])
+        span = keep[cand_row]
+        # per curve the first candidate of least value (the order of a single sorted pass)
+        order = np.lexsort((np.arange(len(vals)), vals, self.curve_of[span]))
+        curve_sorted = self.curve_of[span[order]]
+        firsts = order[np.flatnonzero(np.r_[True, curve_sorted[1:] != curve_sorted[:-1]])]
+        sp, ts = span[firsts], cand_t[firsts]
+        tp = ts[:, None] ** self.exps
+        bx = np.einsum("ij,ij->i", self.x[sp], tp)
+        by = np.einsum("ij,ij->i", self.y[sp], tp)
+        return [SpanMinimum(float(vals[i]), float(self.start[j] + t), float(x), float(y))
+                for i, j, t, x, y in zip(firsts.tolist(), sp.tolist(), ts.tolist(),
+                                         bx.tolist(), by.tolist(), strict=True)]
+
+
+_TABLES: dict[tuple[int, ...], SpanTable] = {}
+
+
+def span_table(curves: tuple[SplineCurve, ...]) -> SpanTable:
+    """The SpanTable of these curves, built once (the table keeps them alive, so their ids
+    stay theirs while it is cached)."""
+    key = tuple(id(c) for c in curves)
+    table = _TABLES.get(key)
+    if table is None:
+        if len(_TABLES) >= 64:
+            _TABLES.pop(next(iter(_TABLES)))
+        table = _TABLES[key] = SpanTable(curves)
+    return table
+
+
+def _span_discs(cx: np.ndarray, cy: np.ndarray, width: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Per span, a disc holding the span's curve: the span in Bernstein form on [0, 1] has
+    control points b_j = sum_i<=j C(j, i) / C(k, i) a_i w^i (a_i its power coefficients in the
+    local parameter, w its width), and the curve lies in their convex hull, so in the disc
+    around their mean reaching the farthest one. The radius is padded for rounding (1e-9 of
+    the coordinates' scale)."""
+    k = cx.shape[1] - 1
+    conv = np.zeros((k + 1, k + 1))  # conv[j, i] = C(j, i) / C(k, i)
+    for j in range(k + 1):
+        for i in range(j + 1):
+            conv[j, i] = math.comb(j, i) / math.comb(k, i)
+    scale = width[:, None] ** np.arange(k + 1)
+    bx, by = (cx * scale) @ conv.T, (cy * scale) @ conv.T  # (spans, k+1)
+    centre = np.stack([bx.mean(axis=1), by.mean(axis=1)], axis=1)
+    r = np.hypot(bx - centre[:, :1], by - centre[:, 1:]).max(axis=1)
+    size = 1.0 + np.abs(bx).max(axis=1) + np.abs(by).max(axis=1)
+    return centre, r + 1e-9 * size
 
 
 def _pad(c: np.ndarray, n: int) -> np.ndarray:
@@ -96,19 +225,58 @@ def _polyval_rows(coef: np.ndarray, t: np.ndarray) -> np.ndarray:
     return acc
 
 
-def _span_roots(poly: np.ndarray, width: np.ndarray) -> list[tuple[int, float]]:
-    """Real roots in [0, width_j] of the derivative of each span polynomial."""
-    d = poly[:, 1:] * np.arange(1, poly.shape[1])  # derivative coefficients, lowest first
-    out: list[tuple[int, float]] = []
-    for j, row in enumerate(d):
-        nz = np.flatnonzero(np.abs(row) > 1e-14 * max(np.abs(row).max(), 1e-300))
-        if nz.size == 0 or nz[-1] == 0:
-            continue
-        roots = npoly.polyroots(row[: nz[-1] + 1])
-        real = roots.real[np.abs(roots.imag) <= 1e-9 * (1 + np.abs(roots.real))]
-        for r in real[(real >= 0) & (real <= width[j])]:
-            out.append((j, float(r)))
-    return out
+def _span_roots(poly: np.ndarray, width: np.ndarray, deriv: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Real roots in [0, width_j] of the derivative of each span polynomial, as (rows, roots)
+    in row order, each row's roots ascending.
+
+    Rows of one degree share one batched eigenvalue call on their companion matrices, built
+    as numpy's `polyroots` builds them (so the same roots as polyroots row by row)."""
+    if deriv is None:
+        deriv = np.arange(1, poly.shape[1], dtype=float)
+    d = poly[:, 1:] * deriv  # derivative coefficients, lowest first
+    mag = np.abs(d)
+    # coefficients below 1e-14 of the row's largest are taken as 0 (the degree drops)
+    big = mag > 1e-14 * mag.max(axis=1, keepdims=True)
+    if big[:, -1].all():  # the usual case: every row of full degree
+        return _roots_of_degree(d, np.arange(len(d)), d.shape[1] - 1, width)
+    deg = np.where(big.any(axis=1), d.shape[1] - 1 - np.argmax(big[:, ::-1], axis=1), 0)
+    out_j, out_r = [], []
+    for dg in np.unique(deg):
+        if dg > 0:
+            rows = np.flatnonzero(deg == dg)
+            j, r = _roots_of_degree(d[rows, : dg + 1], rows, int(dg), width)
+            out_j.append(j)
+            out_r.append(r)
+    if not out_j:
+        return np.zeros(0, int), np.zeros(0)
+    js, rs = np.concatenate(out_j), np.concatenate(out_r)
+    order = np.argsort(js, kind="stable")  # row order, as the per-row loop gave them
+    return js[order], rs[order]
+
+
+_COMPANIONS: dict[int, np.ndarray] = {}
+
+
+def _roots_of_degree(c: np.ndarray, rows: np.ndarray, dg: int, width: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Real roots in [0, width[rows]] of the degree-dg polynomials c (lowest first)."""
+    if dg == 1:
+        roots = -c[:, 0] / c[:, 1]
+        ok = (roots >= 0) & (roots <= width[rows])
+        return rows[ok], roots[ok]
+    base = _COMPANIONS.get(dg)
+    if base is None:
+        base = _COMPANIONS[dg] = np.eye(dg, k=-1)  # ones below the diagonal
+    mat = np.repeat(base[None], len(c), axis=0)
+    mat[:, :, -1] = -(c[:, :-1] / c[:, -1:])
+    roots = np.sort(np.linalg.eigvals(mat), axis=1)
+    real = roots.real
+    ok = (real >= 0) & (real <= width[rows][:, None])
+    if roots.dtype.kind == "c":
+        ok &= np.abs(roots.imag) <= 1e-9 * (1 + np.abs(real))
+    r_idx, c_idx = np.nonzero(ok)
+    return rows[r_idx], real[r_idx, c_idx]
 
 
 @dataclass(frozen=True)
@@ -127,11 +295,23 @@ class LaneBarrier:
 
 def lane_barrier(curve: SplineCurve, pose: np.ndarray, axes: np.ndarray) -> LaneBarrier:
     """hs_ik for a vehicle body ellipse centred at pose[:2] with heading pose[2] (4.19)-(4.20)."""
-    axes = np.asarray(axes, float)
-    H = ellipse_matrix(pose[2], axes)
-    h, rho = curve.min_quadratic(H, np.asarray(pose[:2], float))
-    delta = curve.point(rho) - pose[:2]  # delta_i* = B_k(rho*) - p_i
-    return LaneBarrier(h=h, rho=rho, dh_dp=-H @ delta, dh_dphi=dh_dphi(delta, pose[2], axes))
+    return lane_barriers((curve,), pose, axes)[0]
+
+
+def lane_barriers(curves: tuple[SplineCurve, ...], pose: np.ndarray, axes: np.ndarray
+                  ) -> list[LaneBarrier]:
+    """`lane_barrier` for several curves at once (one `SpanTable` pass)."""
+    a, b = float(axes[0]), float(axes[1])
+    phi = float(pose[2])
+    h00, h01, h11 = quadratic_form(phi, a, b)  # H (4.8)
+    px, py = float(pose[0]), float(pose[1])
+    out = []
+    for m in span_table(curves).minima(h00, h01, h11, px, py):
+        dx, dy = m.x - px, m.y - py  # delta_i* = B_k(rho*) - p_i
+        out.append(LaneBarrier(h=m.h, rho=m.rho, dh_dp=np.array([-(h00 * dx + h01 * dy),
+                                                                -(h01 * dx + h11 * dy)]),
+                               dh_dphi=dh_dphi_xy(dx, dy, phi, a, b)))
+    return out
 
 
 def curve_crosses(curve: SplineCurve, e: Ellipse) -> bool:
@@ -139,28 +319,97 @@ def curve_crosses(curve: SplineCurve, e: Ellipse) -> bool:
     return curve.min_quadratic(e.H, e.center)[0] < 0
 
 
+def _point_distances(e: Ellipse, q: np.ndarray) -> np.ndarray:
+    """`point_distance` for many points q (P, 2) at once (0 inside the ellipse): the same
+    quartic per point (see `trig_quadratic_min`; here K = diag(2a^2, 2b^2)), its roots by one
+    batched eigenvalue call on the companion matrices numpy's `roots` builds, the same fixed
+    candidate angles and Newton polish. Hand-written because `point_distance` takes one point
+    and costs ~0.1 ms in Python; tested against it."""
+    q = np.atleast_2d(np.asarray(q, float))
+    a, b = float(e.axes[0]), float(e.axes[1])
+    cos, sin = np.cos(e.angle), np.sin(e.angle)
+    c = e.center - q  # E(rho) - q = c + A s, A = R diag(a, b)
+    kx, ky = 2 * a * (cos * c[:, 0] + sin * c[:, 1]), 2 * b * (-sin * c[:, 0] + cos * c[:, 1])
+    k0 = np.einsum("pi,pi->p", c, c)
+    A, C, D = b * b - a * a, ky, -kx  # f' = A sin 2rho + C cos rho + D sin rho (B = 0)
+    coeffs = np.stack([np.full(len(q), A / 2j), C / 2 + D / 2j, np.zeros(len(q)),
+                       C / 2 - D / 2j, np.full(len(q), -A / 2j)], axis=1)
+    coeffs = coeffs / np.abs(coeffs).max(axis=1, keepdims=True)
+    comp = np.zeros((len(q), 4, 4), complex)
+    comp[:, np.arange(1, 4), np.arange(3)] = 1.0
+    comp[:, 0, :] = -coeffs[:, 1:] / coeffs[:, :1]
+    quartic = np.abs(coeffs[:, 0]) > 1e-13  # else a lower degree: the scalar routine below
+    rho = np.zeros((len(q), 8))
+    rho[:, :4] = [0.0, 0.5 * np.pi, np.pi, 1.5 * np.pi]
+    rho[quartic, 4:] = np.angle(np.linalg.eigvals(comp[quartic]))
+
+    def f(r: np.ndarray) -> np.ndarray:  # ||c + A s||^2 at angles r (P, m)
+        cr, sr = np.cos(r), np.sin(r)
+        return a * a * cr * cr + b * b * sr * sr + kx[:, None] * cr + ky[:, None] * sr \
+            + k0[:, None]
+
+    r = rho[np.arange(len(q)), np.argmin(f(rho), axis=1)]
+    live = np.ones(len(q), bool)
+    for _ in range(3):  # Newton on f'(rho) = 0, stopping per point as trig_quadratic_min does
+        d1 = A * np.sin(2 * r) + C * np.cos(r) + D * np.sin(r)
+        d2 = 2 * A * np.cos(2 * r) - C * np.sin(r) + D * np.cos(r)
+        step = d1 / np.where(d2 > 1e-12, d2, 1.0)
+        r_new = r - step
+        live &= (d2 > 1e-12) & (np.abs(step) <= 0.1)
+        live &= f(r_new[:, None])[:, 0] <= f(r[:, None])[:, 0]
+        r = np.where(live, r_new, r)
+    out = np.sqrt(np.maximum(f(r[:, None])[:, 0], 0.0))
+    out[0.5 * np.einsum("pi,ij,pj->p", c, e.H, c) - 0.5 <= 0] = 0.0  # inside: 0
+    for i in np.flatnonzero(~quartic):
+        out[i] = point_distance(e, q[i])
+    return out
+
+
 def curve_clearance(curve: SplineCurve, e: Ellipse, samples_per_span: int = 8) -> float:
     """Distance (m) from the ellipse to the curve, 0 if the curve enters it.
 
-    Exact point-ellipse distances (`point_distance`) along the curve; the 1-D minimum over rho
-    is bracketed by sampling each knot span (and the exact barrier minimiser) and refined with
-    scipy's bounded scalar minimiser.
+    Exact point-ellipse distances along the curve; the 1-D minimum over rho is bracketed by
+    sampling the knot spans that can hold it (and the exact barrier minimiser) and refined with
+    scipy's bounded scalar minimiser. The distance at the barrier minimiser bounds the minimum
+    from above; a span lies in the box of its k + 1 control points, whose points are at least
+    (box distance - a) from the ellipse, and at least (r - 1) b_min if the box is r away in the
+    ellipse's scaled frame (docs/safety.md "World safety check"): a span whose bound is above
+    the upper bound is not sampled.
     """
     h, rho_h = curve.min_quadratic(e.H, e.center)
     if h < 0:
         return 0.0
     lo, hi = curve.domain
-    grid = np.unique(np.concatenate(
-        [np.linspace(s, s + w, samples_per_span + 1) for s, w in zip(curve.start, curve.width,
-                                                                      strict=True)]
-        + [[rho_h]]))
-    dist = lambda r: point_distance(e, curve.point(float(r)))
-    vals = np.array([dist(r) for r in grid])
+    upper = float(_point_distances(e, curve.point(rho_h)[None])[0])
+    c, k = np.asarray(curve.spline.c, float), curve.spline.k
+    knots = np.flatnonzero(np.diff(curve.breaks) > 0)  # the knot span of each curve span
+    hull = c[np.clip(knots[:, None] + np.arange(-k, 1), 0, len(c) - 1)]  # (spans, k + 1, 2)
+    cos, sin = np.cos(e.angle), np.sin(e.angle)
+    rel = hull - e.center
+    scaled = np.stack([(cos * rel[..., 0] + sin * rel[..., 1]) / e.axes[0],
+                       (-sin * rel[..., 0] + cos * rel[..., 1]) / e.axes[1]], axis=-1)
+
+    def box_gap(p: np.ndarray) -> np.ndarray:
+        g = np.maximum(np.maximum(p.min(axis=1), -p.max(axis=1)), 0.0)
+        return np.hypot(g[:, 0], g[:, 1])
+
+    bound = np.maximum(box_gap(rel) - e.axes.max(), (box_gap(scaled) - 1) * e.axes.min())
+    clamped = (knots >= k) & (knots < len(c))  # the hull property needs the span's own points
+    near = ~clamped | (bound <= upper)
+    # every span's samples (the bracket's neighbours), evaluated on the spans that can hold
+    # the minimum; the others are > upper >= the value at rho_h, so never the argmin
+    samples = [np.linspace(s, s + w, samples_per_span + 1) for s, w in zip(
+        curve.start, curve.width, strict=True)]
+    grid = np.unique(np.concatenate(samples + [[rho_h]]))
+    take = np.isin(grid, np.concatenate([samples[j] for j in np.flatnonzero(near)] + [[rho_h]]))
+    vals = np.full(len(grid), np.inf)
+    vals[take] = _point_distances(e, curve.point(grid[take]))
     i = int(np.argmin(vals))
     a, b = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
     if b <= a:
         return float(vals[i])
-    res = minimize_scalar(dist, bounds=(max(a, lo), min(b, hi)), method="bounded",
+    res = minimize_scalar(lambda r: float(_point_distances(e, curve.point(float(r))[None])[0]),
+                          bounds=(max(a, lo), min(b, hi)), method="bounded",
                           options={"xatol": 1e-10})
     return float(min(res.fun, vals[i]))
 

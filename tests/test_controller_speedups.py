@@ -1,0 +1,191 @@
+"""The optimised controller step gives the numbers of the implementation it replaced
+(tests/reference, the code before the optimisation): lane and pair barrier minima, QP
+solutions and whole controller steps, on random cases and on closed loops of every controller
+(to 1e-9, the QP tolerance)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from reference import ellipse as ref_ellipse
+from reference import lanes as ref_lanes
+from reference import qp as ref_qp
+
+from shoal.control.qp import solve_qp
+from shoal.geometry import ellipse, lanes
+
+ROOT = Path(__file__).resolve().parent.parent
+TOL = 1e-9
+
+
+def _close(a: float, b: float, tol: float = TOL) -> bool:
+    return abs(a - b) <= tol * (1.0 + abs(a) + abs(b))
+
+
+def _random_curve(rng: np.random.Generator) -> tuple[np.ndarray, int]:
+    n = int(rng.integers(2, 16))
+    degree = int(rng.integers(1, min(n, 6)))
+    if rng.random() < 0.5:  # a road-like lane: long, gently curved
+        x = np.sort(rng.uniform(-100, 100, n))
+        pts = np.stack([x, 5 * np.sin(x / 20) + rng.normal(0, 0.5, n)], axis=1)
+    else:  # anything: loops, cusps, repeated points
+        pts = rng.normal(0, 10, (n, 2))
+        if n > 2 and rng.random() < 0.2:
+            pts[1] = pts[0]
+    return pts, degree
+
+
+def _random_H(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, float]:
+    axes = rng.uniform(0.2, 5.0, 2)
+    angle = float(rng.uniform(-4, 4))
+    return axes, ref_ellipse.ellipse_matrix(angle, axes), angle
+
+
+def test_lane_minimum_is_the_reference_minimum_on_random_splines():
+    rng = np.random.default_rng(12)
+    for _ in range(1500):
+        pts, degree = _random_curve(rng)
+        new = lanes.SplineCurve.from_control_points(pts, degree)
+        ref = ref_lanes.SplineCurve.from_control_points(pts, degree)
+        _, H, _ = _random_H(rng)
+        if rng.random() < 0.1:  # min_quadratic takes any symmetric H (also indefinite)
+            H = rng.normal(0, 1, (2, 2))
+            H = H + H.T
+        # centres near the curve, on it, and far away
+        centre = pts[int(rng.integers(len(pts)))] + rng.normal(0, [1.0, 5.0, 50.0][
+            int(rng.integers(3))], 2)
+        h_new, rho_new = new.min_quadratic(H, centre)
+        h_ref, rho_ref = ref.min_quadratic(H, centre)
+        assert _close(h_new, h_ref), (h_new, h_ref)
+        assert _close(rho_new, rho_ref), (rho_new, rho_ref)
+
+
+def test_lane_barrier_and_derivatives_are_the_reference_ones():
+    rng = np.random.default_rng(3)
+    for _ in range(800):
+        pts, degree = _random_curve(rng)
+        new = lanes.SplineCurve.from_control_points(pts, degree)
+        ref = ref_lanes.SplineCurve.from_control_points(pts, degree)
+        axes = rng.uniform(0.3, 4.0, 2)
+        pose = np.r_[pts[int(rng.integers(len(pts)))] + rng.normal(0, 4, 2),
+                     rng.uniform(-7, 7)]
+        a, b = lanes.lane_barrier(new, pose, axes), ref_lanes.lane_barrier(ref, pose, axes)
+        assert _close(a.h, b.h) and _close(a.rho, b.rho)
+        assert np.allclose(a.dh_dp, b.dh_dp, rtol=TOL, atol=TOL * (1 + abs(b.h)))
+        assert _close(a.dh_dphi, b.dh_dphi)
+        assert np.allclose(a.row(pose[2]), b.row(pose[2]), rtol=TOL, atol=TOL)
+
+
+def test_span_discs_hold_their_spans():
+    """The broad phase is exact only if every point of a span lies in its disc."""
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        pts, degree = _random_curve(rng)
+        curve = lanes.SplineCurve.from_control_points(pts, degree)
+        for j, (s, w) in enumerate(zip(curve.start, curve.width, strict=True)):
+            p = curve.point(np.linspace(s, s + w, 64))
+            d = np.hypot(*(p - curve._disc_c[j]).T)
+            assert np.all(d <= curve._disc_r[j]), (d.max(), curve._disc_r[j])
+
+
+def test_curve_crossing_is_unchanged():
+    rng = np.random.default_rng(8)
+    for _ in range(300):
+        pts, degree = _random_curve(rng)
+        new = lanes.SplineCurve.from_control_points(pts, degree)
+        ref = ref_lanes.SplineCurve.from_control_points(pts, degree)
+        axes, _, angle = _random_H(rng)
+        c = pts[int(rng.integers(len(pts)))] + rng.normal(0, 3, 2)
+        e_new, e_ref = ellipse.Ellipse.make(c, axes, angle), ref_ellipse.Ellipse.make(
+            c, axes, angle)
+        h_ref = ref.min_quadratic(e_ref.H, e_ref.center)[0]
+        if abs(h_ref) > 1e-9:  # away from tangency the sign is the same
+            assert lanes.curve_crosses(new, e_new) == ref_lanes.curve_crosses(ref, e_ref)
+
+
+def test_pair_barrier_is_the_reference_one():
+    rng = np.random.default_rng(4)
+    for _ in range(3000):
+        ai, aj = rng.uniform(0.3, 4.0, 2), rng.uniform(0.3, 4.0, 2)
+        if rng.random() < 0.1:
+            aj[:] = aj[0]  # a circle (a grown stale neighbour)
+        pi = np.r_[rng.normal(0, 5, 2), rng.uniform(-7, 7)]
+        pj = np.r_[pi[:2] + rng.normal(0, [0.5, 3.0, 30.0][int(rng.integers(3))], 2),
+                   rng.uniform(-7, 7)]
+        a, b = ellipse.pair_barrier(pi, ai, pj, aj), ref_ellipse.pair_barrier(pi, ai, pj, aj)
+        assert _close(a.h, b.h), (a.h, b.h)
+        scale = TOL * (1 + np.abs(b.dh_dpi).max())
+        for x, y in ((a.dh_dpi, b.dh_dpi), (a.dh_dpj, b.dh_dpj)):
+            assert np.allclose(x, y, rtol=1e-7, atol=scale), (x, y)
+        assert _close(a.dh_dphii, b.dh_dphii, 1e-7) and _close(a.dh_dphij, b.dh_dphij, 1e-7)
+
+
+def _random_qp(rng: np.random.Generator) -> dict:
+    n = int(rng.integers(1, 5))
+    m = int(rng.integers(0, 9))
+    L = rng.normal(0, 1, (n, n))
+    kw: dict = {"P": L @ L.T + 0.1 * np.eye(n), "c": rng.normal(0, 1, n)}
+    if m:
+        kw["G"] = rng.normal(0, 1, (m, n))
+        kw["h_u"] = rng.normal(1, 1, m)
+        if rng.random() < 0.5:
+            kw["h_l"] = np.where(rng.random(m) < 0.5, -np.inf, kw["h_u"] - rng.uniform(0, 3, m))
+    if rng.random() < 0.7:
+        kw["x_l"] = np.where(rng.random(n) < 0.2, -np.inf, -rng.uniform(0, 2, n))
+        kw["x_u"] = np.where(rng.random(n) < 0.2, np.inf, rng.uniform(0, 2, n))
+    return kw
+
+
+def test_qp_solutions_and_statuses_are_the_reference_ones():
+    rng = np.random.default_rng(9)
+    for _ in range(1500):
+        kw = _random_qp(rng)
+        a, b = solve_qp(**kw), ref_qp.solve_qp(**kw)
+        assert a.status == b.status
+        if b.x is not None:
+            assert np.allclose(a.x, b.x, rtol=0, atol=1e-8 * (1 + np.abs(b.x).max()))
+
+
+@pytest.mark.parametrize("bad", ["nan_P", "inf_c", "nan_G", "nan_h_u", "nan_x_l", "shape"])
+def test_qp_rejects_bad_input_before_the_solver(bad):
+    kw = {"P": np.eye(2), "c": np.zeros(2), "G": np.ones((1, 2)), "h_u": np.ones(1),
+          "x_l": -np.ones(2), "x_u": np.ones(2)}
+    if bad == "nan_P":
+        kw["P"] = np.array([[1.0, np.nan], [np.nan, 1.0]])
+    elif bad == "inf_c":
+        kw["c"] = np.array([np.inf, 0.0])
+    elif bad == "nan_G":
+        kw["G"] = np.array([[np.nan, 1.0]])
+    elif bad == "nan_h_u":
+        kw["h_u"] = np.array([np.nan])
+    elif bad == "nan_x_l":
+        kw["x_l"] = np.array([np.nan, -1.0])
+    else:
+        kw["G"] = np.ones((1, 3))
+    res = solve_qp(**kw)
+    assert res.status == "invalid_input" and res.x is None
+
+
+def _cases():
+    sys.path.insert(0, str(ROOT))
+    from benchmarks import controllers
+    return controllers
+
+
+@pytest.mark.parametrize("name", ["pf", "nominal", "fosm", "fosm-do", "safety_filter",
+                                  "clf_cbf", "cpf", "clf_nominal", "clf_adaptive",
+                                  "clf_rotating"])
+def test_controller_steps_are_the_reference_steps_in_closed_loop(name):
+    """Each controller, stepped in the benchmark's closed loop next to its reference, gives
+    the same command, path rate, diagnostics and QP report at every step."""
+    bench = _cases()
+    case = next(c for c in bench.cases() if c.name == name)
+    timing = bench.Timing()
+    steps = {"clf_cbf": 300, "cpf": 150}.get(name, 200)
+    bench.closed_loop(case, steps, [bench._cls(bench.REFERENCE[name]),
+                                    bench._cls(bench.CONTROLLERS[name])], timing)
+    assert len(timing.new_us) == steps * len(case.scenario["vehicles"])
+    assert timing.max_diff <= 1e-8, timing.max_diff
