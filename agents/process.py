@@ -342,9 +342,9 @@ class Agent:
         return self.log.arrays(), {"links": links, "supervisor_lost_s": self.supervisor_lost_s}
 
 
-def main(node: Node, vid: int) -> int:
-    agent = Agent(node, vid)
-    keys = node.keys
+def subscribe(node: Node, agent: Agent) -> None:
+    """Every subscription of a vehicle process; the handlers run on the main loop."""
+    keys, vid = node.keys, agent.vid
     node.subscribe(keys.path("*"), PathInfo, agent.on_path)
     node.subscribe(keys.target("*"), TargetState, agent.on_target)
     node.subscribe(keys.obstacles, Obstacles, agent.on_obstacles)
@@ -357,6 +357,11 @@ def main(node: Node, vid: int) -> int:
     # Seeing the recorder's token means its subscriptions reached this process (declared
     # first, same link): announce only then, so the first commands are recorded too.
     node.watch_alive(keys.alive("recorder", 0), agent.on_recorder_alive)
+
+
+def main(node: Node, vid: int) -> int:
+    agent = Agent(node, vid)
+    subscribe(node, agent)
     if not node.run_until(lambda: agent.recorder_up, PEERS_WAIT_S) and not node.stop.is_set():
         node.wait_timeouts["recorder"] += 1  # announce anyway: the world decides
     node.announce()

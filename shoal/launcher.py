@@ -15,12 +15,12 @@ from __future__ import annotations
 import datetime as dt
 import json
 import os
+import queue
 import secrets
 import signal
 import socket
 import subprocess
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -182,17 +182,17 @@ class Launcher:
         scenario_mod.dump(run_scenario, self.scenario_file)
         self.schedule = Schedule(self.faults, self.scenario)
         self.fault_log: list[dict[str, Any]] = []
-        self.fault_lock = threading.Lock()
+        # the watcher session's callbacks only hand over; the main loop (`run`) handles them
+        self.inbox: queue.SimpleQueue = queue.SimpleQueue()
         self.watcher: ZenohBus | None = None
         self.waiting_up: dict[str, tuple[Child, float]] = {}  # alive key -> (child, deadline)
         self.up_tries: dict[str, int] = {}  # alive key -> restarts of a process that never came up
         self.alive: set[str] = set()
         self.paused_by_us = False
-        self.wake = threading.Event()
         self.creds: security.FleetCredentials | None = None
         self.children: list[Child] = []
         self.progress_t = 0.0
-        self.final = threading.Event()
+        self.final = False  # the world's final Clock was seen
         self.lost_bridge: Child | None = None  # the bridge, once it died mid-run
 
     # --- topology ---
@@ -256,6 +256,7 @@ class Launcher:
         return [c for c in self.children if c.role == role]
 
     def on_clock(self, key: str, payload: bytes) -> None:
+        """A Clock arrived (main loop): progress, then the faults due by its sim time."""
         try:
             msg = decode(payload, Clock)
         except DecodeError:
@@ -263,20 +264,28 @@ class Launcher:
         self.progress_t = msg.t
         due = self.schedule.due(msg.t) if not msg.final else []
         if due and self.watcher is not None:
-            # executed here, in the clock's callback, so a fault lands within about a tick of
-            # its time even when the main loop is slow to wake on a loaded machine
-            with self.fault_lock:
-                for action in due:
-                    self.execute(action, self.watcher)
-            self.wake.set()
+            for action in due:
+                self.execute(action, self.watcher)
         if msg.final:
-            self.final.set()
-            self.wake.set()
+            self.final = True
 
     def on_alive(self, key: str, up: bool) -> None:
         (self.alive.add if up else self.alive.discard)(key)
-        if up and key in self.waiting_up:
-            self.wake.set()
+
+    def pump(self, timeout: float) -> None:
+        """Handle what the watcher's callbacks handed over, waiting at most `timeout` s for
+        the first item."""
+        try:
+            item = self.inbox.get(timeout=timeout)
+        except queue.Empty:
+            return
+        while True:
+            kind, key, value = item
+            (self.on_clock if kind == "clock" else self.on_alive)(key, value)
+            try:
+                item = self.inbox.get_nowait()
+            except queue.Empty:
+                return
 
     # --- faults ---
     def find(self, process: str) -> Child | None:
@@ -303,7 +312,7 @@ class Launcher:
             self.write_processes()
             key = Keys(self.run_id).alive(c.role, c.ident)
             self.alive.discard(key)  # the old token, routed through another peer, came late
-            self.waiting_up[key] = (c, time.monotonic() + RESTART_UP_TIMEOUT_S)  # (fault_lock)
+            self.waiting_up[key] = (c, time.monotonic() + RESTART_UP_TIMEOUT_S)
             self.up_tries[key] = 0
         elif action.what in ("stop", "cont"):
             entry["pid"] = c.proc.pid
@@ -325,12 +334,9 @@ class Launcher:
         RESTART_UP_RETRIES times), then the clock resumes anyway (`up_timeout`).
         Returns a restarted child that died before coming up."""
         now = time.monotonic()
-        with self.fault_lock:
-            waiting = list(self.waiting_up.items())
-        for key, (c, deadline) in waiting:
+        for key, (c, deadline) in list(self.waiting_up.items()):
             if key in self.alive:
-                with self.fault_lock:
-                    del self.waiting_up[key]
+                del self.waiting_up[key]
                 self.fault_log.append({"t": round(self.progress_t, 3), "action": "up",
                                        "process": c.name, "incarnation": c.incarnation})
             elif c.proc.poll() is not None:
@@ -344,19 +350,16 @@ class Launcher:
                 c.proc.wait()
                 c.restart()
                 self.write_processes()
-                with self.fault_lock:
-                    self.waiting_up[key] = (c, time.monotonic() + RESTART_UP_TIMEOUT_S)
+                self.waiting_up[key] = (c, time.monotonic() + RESTART_UP_TIMEOUT_S)
                 self.fault_log.append({"t": round(self.progress_t, 3), "action": "up_retry",
                                        "process": c.name, "incarnation": c.incarnation,
                                        "pid": c.proc.pid})
             elif now > deadline:
-                with self.fault_lock:
-                    del self.waiting_up[key]
+                del self.waiting_up[key]
                 self.fault_log.append({"t": round(self.progress_t, 3), "action": "up_timeout",
                                        "process": c.name, "incarnation": c.incarnation})
-        with self.fault_lock:
-            if self.paused_by_us and not self.waiting_up:
-                self.control(watcher, "resume")
+        if self.paused_by_us and not self.waiting_up:
+            self.control(watcher, "resume")
         return None
 
     def write_processes(self) -> None:
@@ -401,7 +404,7 @@ class Launcher:
             if c.role in ("recorder", "supervisor", "router", "bridge", "world"):
                 if c.role != "world":
                     return c  # exited 0 on its own before the end: still a failure
-            elif c.role == "agent" and not (world_done or self.final.is_set()):
+            elif c.role == "agent" and not (world_done or self.final):
                 return c
         return None
 
@@ -424,20 +427,20 @@ class Launcher:
                  "mode": "client" if self.opts.router else "peer",
                  "auth": self.creds is not None}, indent=1))
             watcher = ZenohBus(self.watch_opts)
-            watcher.watch_alive(Keys(self.run_id).alive_all, self.on_alive)
+            put = self.inbox.put
+            watcher.watch_alive(Keys(self.run_id).alive_all,
+                                lambda key, up: put(("alive", key, up)))
             self.watcher = watcher
-            watcher.subscribe(Keys(self.run_id).clock, self.on_clock)
+            watcher.subscribe(Keys(self.run_id).clock,
+                              lambda key, payload: put(("clock", key, payload)))
             world = self.by_role("world")[0]
             last = [-1e9]
             while world.proc.poll() is None:
-                with self.fault_lock:  # not while a fault (kill + restart) is half done
-                    failure = self.failed_child(False)
-                failure = failure or self.service_faults(watcher)
+                failure = self.failed_child(False) or self.service_faults(watcher)
                 if failure:
                     break
                 self.show_progress(wall0, last)
-                self.wake.wait(0.2)
-                self.wake.clear()
+                self.pump(0.2)
             if failure is None and world.proc.returncode not in (0, None):
                 failure = world
             if failure is None:
@@ -450,8 +453,7 @@ class Launcher:
                 print()
             self.stop_all(failure is not None or interrupted)
             if watcher is not None:
-                with self.fault_lock:
-                    self.watcher = None
+                self.watcher = None
                 watcher.close()
         wall = time.monotonic() - wall0
         self.write_fault_log()

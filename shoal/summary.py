@@ -76,6 +76,19 @@ def basic(d: RunData) -> dict[str, Any]:
     }
 
 
+def timing(d: RunData) -> dict[str, Any]:
+    """Deadlines and bounded waits: what the world's loop and every process counted."""
+    waits = {name: dict(st.get("wait_timeouts", {})) for name, st in sorted(d.stats.items())}
+    deadline = d.world.get("deadline")
+    rss = {name: st["max_rss_mb"] for name, st in sorted(d.stats.items()) if "max_rss_mb" in st}
+    return {"lockstep": {"wait_timeouts": {k: v for k, v in waits.items() if v},
+                         "wait_timeouts_total": sum(sum(v.values()) for v in waits.values())},
+            "deadline": deadline,
+            "memory": {"max_rss_mb": rss,
+                       "agent_max_rss_mb": max((v for k, v in rss.items()
+                                                if k.startswith("agent")), default=None)}}
+
+
 def vehicles(d: RunData) -> dict[str, Any]:
     out = []
     for v in d.scenario["vehicles"]:
@@ -131,7 +144,7 @@ from shoal.summary_faults import fault_summary, merge_incarnations  # noqa: E402
 from shoal.summary_mpf import coordination, links, mpf_vehicles  # noqa: E402  (issue 7)
 from shoal.summary_safety import goals, safety  # noqa: E402  (issue 3)
 
-SECTIONS: list[Callable[[RunData], dict[str, Any]]] = [basic, vehicles, messages, qp, cpf,
+SECTIONS: list[Callable[[RunData], dict[str, Any]]] = [basic, timing, vehicles, messages, qp, cpf,
                                                        mpf_vehicles, coordination, links,
                                                        fault_summary, safety, goals]
 

@@ -300,11 +300,16 @@ class World:
         return series, extra
 
 
-def main(node: Node, wait_for: list[str]) -> int:
-    world = World(node, wait_for)
+def subscribe(node: Node, world: World) -> None:
+    """Every subscription of the world process; the handlers run on the main loop."""
     node.subscribe(node.keys.cmd("*"), Command, world.on_cmd)
     node.subscribe(node.keys.control, FleetControl, world.on_control)
     node.watch_alive(node.keys.alive_all, world.on_alive)
+
+
+def main(node: Node, wait_for: list[str]) -> int:
+    world = World(node, wait_for)
+    subscribe(node, world)
     node.announce()
     if not world.wait_startup():
         node.write_outputs(None, {"error": "startup timeout"})

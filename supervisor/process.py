@@ -79,10 +79,15 @@ class Supervisor:
                 text=f"priorities changed to {out.priorities}"))
 
 
-def main(node: Node) -> int:
-    sup = Supervisor(node)
+def subscribe(node: Node, sup: Supervisor) -> None:
+    """Every subscription of the supervisor; the handlers run on the main loop."""
     node.subscribe(node.keys.diag("*"), Diagnostics, sup.on_diag)
     node.watch_alive(node.keys.alive_all, sup.on_alive)
+
+
+def main(node: Node) -> int:
+    sup = Supervisor(node)
+    subscribe(node, sup)
     node.announce()
     node.run()
     node.write_outputs(None, {"priority_changes": sup.changes, "liveliness": sup.alive_log})

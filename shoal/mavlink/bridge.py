@@ -10,6 +10,7 @@ fleet.
 from __future__ import annotations
 
 import logging
+import queue
 import threading
 import time
 from collections.abc import Callable
@@ -53,21 +54,34 @@ class MavlinkBridge:
         self.stopped = threading.Event()
         self.commands_handled = 0
         self._recent: dict[tuple, float] = {}  # command identity -> wall time first seen
-        self._lock = threading.Lock()
+        self._inbox: queue.SimpleQueue = queue.SimpleQueue()  # from the Zenoh callbacks
         self.conns: dict[int, Any] = {
             s.sysid: mavutil.mavlink_connection(out_url, source_system=s.sysid,
                                                 source_component=COMPONENT)
             for s in systems}
 
-    # -- fleet side (Zenoh callbacks) ---------------------------------------------------
+    # -- fleet side: the Zenoh callbacks hand over, `drain` folds on the main loop --------
     def start(self) -> None:
         root = self.keys.root
+
+        def handing_over(handler: Callable[[str, Any], None]) -> Callable[[str, Any], None]:
+            return lambda key, value: self._inbox.put((handler, key, value))
+
         for kind in ("state", "diag", "path", "cmd"):
-            self.bus.subscribe(f"{root}/vehicle/*/{kind}", self._on_vehicle)
-        self.bus.subscribe(f"{root}/target/*/state", self._on_target)
-        self.bus.subscribe(self.keys.control, self._on_control)
-        self.bus.watch_alive(self.keys.alive("agent", "*"), self._on_alive)
+            self.bus.subscribe(f"{root}/vehicle/*/{kind}", handing_over(self._on_vehicle))
+        self.bus.subscribe(f"{root}/target/*/state", handing_over(self._on_target))
+        self.bus.subscribe(self.keys.control, handing_over(self._on_control))
+        self.bus.watch_alive(self.keys.alive("agent", "*"), handing_over(self._on_alive))
         self.bus.token(self.keys.alive("bridge", "mavlink"))
+
+    def drain(self) -> None:
+        """Fold everything the fleet sent since the last call into the tracks."""
+        while True:
+            try:
+                handler, key, value = self._inbox.get_nowait()
+            except queue.Empty:
+                return
+            handler(key, value)
 
     def _fold(self, sysid: int | None, payload: bytes) -> None:
         if sysid is None:
@@ -75,11 +89,9 @@ class MavlinkBridge:
         try:
             msg = decode(payload)
         except DecodeError:
-            with self._lock:
-                self.errors[sysid] += 1
+            self.errors[sysid] += 1
             return
-        with self._lock:
-            update(self.tracks[sysid], msg, self.clock())
+        update(self.tracks[sysid], msg, self.clock())
 
     def _on_vehicle(self, key: str, payload: bytes) -> None:
         self._fold(self._vehicle.get(vehicle_id_of(key) or -1), payload)
@@ -103,23 +115,22 @@ class MavlinkBridge:
         except ValueError:
             return
         if sysid is not None:
-            with self._lock:
-                self.tracks[sysid].agent_alive = alive
+            self.tracks[sysid].agent_alive = alive
 
     # -- MAVLink side -------------------------------------------------------------------
     def send_heartbeats(self) -> None:
+        self.drain()
         now = self.clock()
-        with self._lock:
-            beats = [(s.sysid, heartbeat(s, system_status(s, self.tracks[s.sysid], now,
-                                                          self.paused)))
-                     for s in self.systems]
+        beats = [(s.sysid, heartbeat(s, system_status(s, self.tracks[s.sysid], now,
+                                                      self.paused)))
+                 for s in self.systems]
         for sysid, msg in beats:
             self._send(sysid, msg)
 
     def send_telemetry(self) -> None:
-        with self._lock:
-            batches = [(s.sysid, telemetry(s, self.tracks[s.sysid], self.origin,
-                                           self.errors[s.sysid])) for s in self.systems]
+        self.drain()
+        batches = [(s.sysid, telemetry(s, self.tracks[s.sysid], self.origin,
+                                       self.errors[s.sysid])) for s in self.systems]
         for sysid, msgs in batches:
             for msg in msgs:
                 self._send(sysid, msg)
@@ -161,8 +172,7 @@ class MavlinkBridge:
             self.paused = action == "pause"
             self.bus.publish(self.keys.control,
                              encode(FleetControl(action=action, source="mavlink")))
-            with self._lock:
-                t = max(tr.t for tr in self.tracks.values()) if self.tracks else 0.0
+            t = max(tr.t for tr in self.tracks.values()) if self.tracks else 0.0
             self.bus.publish(self.keys.events, encode(Event(
                 t=t, level="info", source="bridge",
                 text=f"{action} requested by MAVLink system {msg.get_srcSystem()}")))
@@ -186,6 +196,7 @@ class MavlinkBridge:
         """Loop on wall time until `stop` or a fleet 'stop' is seen."""
         next_beat = next_telemetry = self.clock()
         while not stop.is_set() and not self.stopped.is_set():
+            self.drain()
             now = self.clock()
             if now >= next_beat:
                 self.send_heartbeats()
