@@ -75,6 +75,8 @@ class Agent:
         # from the tokens, since a dead neighbour has none to tell it
         self.live_agents: set[int] = (set() if node.incarnation else
                                       {v["id"] for v in sc["vehicles"]})
+        # the neighbours whose PathInfo the controller uses (None: all)
+        self.path_sources: set[int] | None = getattr(self.controller, "path_sources", None)
         self.world_heard: dict[float, int] = {}  # tick time -> world messages heard for it
         self.lockstep = sc["run"]["mode"] == "lockstep"
         self.priority_order = bool(sc["network"]["priority_order"])
@@ -137,7 +139,7 @@ class Agent:
         if abs(k * self.path_period - t_prev) > 1e-6:
             return True
         return all(self.path_heard.get(j, -1.0) >= t_prev - 1e-6 for j in self.live_agents
-                   if j != self.vid)
+                   if j != self.vid and (self.path_sources is None or j in self.path_sources))
 
     def _world_ready(self, msg: VehicleState) -> bool:
         """The world's messages of this tick (targets, detections) come first."""
@@ -345,7 +347,8 @@ class Agent:
 def subscribe(node: Node, agent: Agent) -> None:
     """Every subscription of a vehicle process; the handlers run on the main loop."""
     keys, vid = node.keys, agent.vid
-    node.subscribe(keys.path("*"), PathInfo, agent.on_path)
+    for source in ["*"] if agent.path_sources is None else sorted(agent.path_sources):
+        node.subscribe(keys.path(source), PathInfo, agent.on_path)
     node.subscribe(keys.target("*"), TargetState, agent.on_target)
     node.subscribe(keys.obstacles, Obstacles, agent.on_obstacles)
     node.subscribe(keys.priorities, Priorities, agent.on_priorities)

@@ -1,15 +1,24 @@
-"""Runtime benchmark: lockstep speed ratio of the default scenario (3 and 10 vehicles, real
-processes over Zenoh), agent compute time per control step, Zenoh round trip between two
-processes. Prints a table and writes benchmarks/results/runtime.json.
+"""Runtime benchmark: Shoal's lockstep speed against the bare floor, measured in the same run,
+and the large fleets. Prints tables and writes benchmarks/results/runtime.json.
 
-    .venv/bin/python -m benchmarks.runtime [--duration 600] [--out FILE]
+    .venv/bin/python -m benchmarks.runtime [--duration 300] [--repeat 3] [--no-scale]
+
+* floor (`benchmarks.floor_node`): a world and N agent processes over Shoal's Zenoh
+  configuration, one msgpack message each way per vehicle and tick and one piqp solve per agent
+  step, nothing else; Shoal: `shoal run` of the default scenario's PF circles (3 vehicles, and
+  10 on the grid of benchmarks.fleet_scenarios) with world, supervisor, recorder and agents.
+  Floor and Shoal alternate `--repeat` times; the table gives the medians and their ratio.
+* scale: scenarios/circles_30, circles_50 and cmpf_auv_50 in lockstep for `--scale-duration`
+  sim s: speed ratio, agent CPU per tick, peak RSS per agent.
+* the in-process agent pipeline (decode, PF step, encode) and the Zenoh round trip.
+Run it on an otherwise idle machine: the load average is printed and written with the results.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
+import os
 import subprocess
 import sys
 import tempfile
@@ -22,25 +31,33 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def fleet_ratio(n: int, duration: float, workdir: Path) -> dict:
-    """Run the default scenario (or an n-vehicle variant) and read speed_ratio from summary."""
-    from shoal import scenario as sc_mod
+def floor_ratio(n: int, ticks: int) -> dict:
+    """One bare-floor run: world + n agents, `ticks` lockstep ticks at 10 Hz."""
+    from shoal.transport import free_port
 
-    base = sc_mod.load(ROOT / "scenarios" / "default.toml")
-    if n != len(base["vehicles"]):
-        vehicles = []
-        for i in range(n):
-            a = 2 * math.pi * i / n
-            c = [40 * math.cos(a), 40 * math.sin(a)]
-            vehicles.append({"id": i + 1, "start": [c[0] + 12, c[1], 1.0],
-                             "path": {"kind": "circle", "center": c, "radius": 10.0}})
-        base["vehicles"] = vehicles
-        base["name"] = f"default{n}"
-    path = workdir / f"bench{n}.toml"
-    sc_mod.dump(base, path)
-    out = workdir / f"run{n}"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "floor.json"
+        node = [sys.executable, "-m", "benchmarks.floor_node"]
+        world = subprocess.Popen([*node, "world", endpoint, str(n), str(ticks), str(out)],
+                                 cwd=ROOT)
+        agents = [subprocess.Popen([*node, "agent", endpoint, str(i)], cwd=ROOT)
+                  for i in range(1, n + 1)]
+        try:
+            if world.wait(600) != 0:
+                raise SystemExit("floor world failed")
+        finally:
+            for a in agents:
+                a.kill()
+                a.wait()
+        return json.loads(out.read_text())
+
+
+def fleet_run(scenario: Path, duration: float, workdir: Path, tag: str) -> dict:
+    """`shoal run` in lockstep; speed ratio, CPU per tick and memory from its summary."""
+    out = workdir / tag
     t0 = time.monotonic()
-    proc = subprocess.run([sys.executable, "-m", "shoal", "run", str(path), "--duration",
+    proc = subprocess.run([sys.executable, "-m", "shoal", "run", str(scenario), "--duration",
                            str(duration), "--out", str(out), "--quiet"], capture_output=True,
                           text=True, cwd=ROOT)
     wall = time.monotonic() - t0
@@ -48,11 +65,42 @@ def fleet_ratio(n: int, duration: float, workdir: Path) -> dict:
         raise SystemExit(f"benchmark run failed: {proc.stderr.strip()}")
     s = json.loads((out / "summary.json").read_text())
     stats = {f.stem: json.loads(f.read_text()) for f in (out / "stats").glob("*.json")}
-    ticks = duration * s.get("control_rate", 10.0)
+    ticks = s["sim_time_s"] * 10.0
     agent_cpu = [v["cpu_s"] for k, v in stats.items() if k.startswith("agent")]
-    return {"vehicles": n, "sim_time_s": s["sim_time_s"], "speed_ratio": s["speed_ratio"],
-            "wall_time_s": round(wall, 2), "processes": len(s["processes"]),
-            "agent_cpu_ms_per_tick": round(1e3 * float(np.mean(agent_cpu)) / ticks, 3)}
+    return {"scenario": s["scenario"], "vehicles": len(agent_cpu), "sim_time_s": s["sim_time_s"],
+            "speed_ratio": s["speed_ratio"], "wall_time_s": round(wall, 2),
+            "processes": len(s["processes"]),
+            "agent_cpu_ms_per_tick": round(1e3 * float(np.mean(agent_cpu)) / ticks, 3),
+            "cpu_ms_per_tick": {k: round(1e3 * v["cpu_s"] / ticks, 3) for k, v in stats.items()
+                                if not k.startswith("agent")},
+            "agent_max_rss_mb": s["memory"]["agent_max_rss_mb"],
+            "wait_timeouts_total": s["lockstep"]["wait_timeouts_total"],
+            "late_commands_total": s["deadline"]["late_commands_total"]}
+
+
+def scenario_with(n: int, workdir: Path) -> Path:
+    """The default scenario (n = 3) or the circles grid of benchmarks.fleet_scenarios."""
+    if n == 3:
+        return ROOT / "scenarios" / "default.toml"
+    from benchmarks.fleet_scenarios import circles, write
+
+    path = workdir / f"circles_{n}.toml"
+    write(path, circles(n))
+    return path
+
+
+def floor_vs_shoal(n: int, duration: float, repeat: int, workdir: Path) -> dict:
+    floors, shoals = [], []
+    scenario = scenario_with(n, workdir)
+    for r in range(repeat):
+        floors.append(floor_ratio(n, int(duration * 10))["speed_ratio"])
+        shoals.append(fleet_run(scenario, duration, workdir, f"n{n}r{r}"))
+    floor = float(np.median(floors))
+    shoal = float(np.median([s["speed_ratio"] for s in shoals]))
+    return {"vehicles": n, "floor_speed_ratio": round(floor, 2), "floor_runs": floors,
+            "shoal_speed_ratio": round(shoal, 2),
+            "shoal_runs": [s["speed_ratio"] for s in shoals], "shoal_over_floor":
+            round(shoal / floor, 3), "shoal_detail": shoals[-1]}
 
 
 def agent_step_us(samples: int = 3000) -> dict:
@@ -117,24 +165,42 @@ def zenoh_rtt(samples: int = 2000) -> dict:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--duration", type=float, default=600.0, help="sim s per fleet run")
+    ap.add_argument("--duration", type=float, default=300.0, help="sim s per floor/Shoal run")
+    ap.add_argument("--repeat", type=int, default=3, help="floor/Shoal pairs per fleet size")
+    ap.add_argument("--scale-duration", type=float, default=120.0,
+                    help="sim s per large-fleet run")
+    ap.add_argument("--no-scale", action="store_true", help="skip the 30 and 50 vehicle runs")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "runtime.json")
     args = ap.parse_args()
+    load0 = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
-        fleets = [fleet_ratio(n, args.duration, Path(tmp)) for n in (3, 10)]
+        work = Path(tmp)
+        pairs = [floor_vs_shoal(n, args.duration, args.repeat, work) for n in (3, 10)]
+        scale = [] if args.no_scale else [
+            fleet_run(ROOT / "scenarios" / f"{name}.toml", args.scale_duration, work, name)
+            for name in ("circles_30", "circles_50", "cmpf_auv_50")]
     step = agent_step_us()
     rtt = zenoh_rtt()
-    print(f"{'vehicles':>8} {'processes':>9} {'sim s':>7} {'wall s':>7} {'speed ratio':>11} "
-          f"{'agent cpu ms/tick':>17}")
-    for f in fleets:
-        print(f"{f['vehicles']:>8} {f['processes']:>9} {f['sim_time_s']:>7.0f} "
-              f"{f['wall_time_s']:>7.1f} {f['speed_ratio']:>11} {f['agent_cpu_ms_per_tick']:>17}")
+    load1 = os.getloadavg()
+    print(f"load average before / after: {load0[0]:.2f} / {load1[0]:.2f}")
+    print(f"{'vehicles':>8} {'floor x':>8} {'shoal x':>8} {'shoal/floor':>11}   runs (floor | shoal)")
+    for p in pairs:
+        print(f"{p['vehicles']:>8} {p['floor_speed_ratio']:>8} {p['shoal_speed_ratio']:>8} "
+              f"{p['shoal_over_floor']:>11}   {p['floor_runs']} | {p['shoal_runs']}")
+    if scale:
+        print(f"{'scenario':>12} {'vehicles':>8} {'sim s':>6} {'speed x':>8} "
+              f"{'agent cpu ms/tick':>17} {'agent RSS MB':>12} {'waits timed out':>15}")
+        for f in scale:
+            print(f"{f['scenario']:>12} {f['vehicles']:>8} {f['sim_time_s']:>6.0f} "
+                  f"{f['speed_ratio']:>8} {f['agent_cpu_ms_per_tick']:>17} "
+                  f"{f['agent_max_rss_mb']:>12} {f['wait_timeouts_total']:>15}")
     print(f"agent control step (in-process): controller {step['controller_step_us_p50']} us, "
           f"decode+step+encode {step['pipeline_us_p50']} us p50 / {step['pipeline_us_p99']} us p99")
     print(f"zenoh round trip between two processes: {rtt['rtt_us_p50']} us p50, "
           f"{rtt['rtt_us_p99']} us p99 ({rtt['samples']} samples)")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"fleet": fleets, "agent_step": step, "zenoh_rtt": rtt},
+    args.out.write_text(json.dumps({"load_average": [load0[0], load1[0]], "floor_vs_shoal": pairs,
+                                    "scale": scale, "agent_step": step, "zenoh_rtt": rtt},
                                    indent=2))
     print(f"written {args.out}")
     return 0

@@ -45,6 +45,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.command in LAUNCHERS:  # SIGTERM stops a launcher like Ctrl-C: no orphans
         signal.signal(signal.SIGTERM, _interrupt)
+        # and so does SIGINT, even when the shell started us with it ignored (a background job)
+        signal.signal(signal.SIGINT, _interrupt)
     try:
         return int(args.func(args) or 0)
     except ShoalError as exc:

@@ -17,6 +17,7 @@ from agents.controllers import controller_params
 from shoal.control.cmpf import (
     consensus_from_messages,
     error_correction,
+    neighbour_set,
     path_variable_rate,
     rotation_correction,
 )
@@ -68,6 +69,10 @@ class MovingPathFollowing:
             p0_std=tuple(param(p, "kf_p0_std", [2.0, 1.0, 0.1, 0.1], pk)),
             timeout=param(p, "target_timeout", 10.0, pk))
         self.topology = self._topology(p.get("topology", "all"), f"{pk}.topology")
+        # whose PathInfo this controller uses (None: every vehicle's); the vehicle process
+        # subscribes to those keys only
+        self.path_sources: set[int] | None = None if self.topology == "all" else \
+            neighbour_set(self.id, self.topology, (v["id"] for v in scenario["vehicles"]))
         self._check(pk, kf, rise, rise_h)
         self.gains = ObserverGains.from_rise_time(rise, rise_h)
         if "path" not in vehicle:
