@@ -141,8 +141,13 @@ def _stack(rows: list[BarrierRow]) -> tuple[np.ndarray, np.ndarray]:
     return np.array([r.a for r in rows]), np.array([r.b for r in rows])
 
 
-def _active(rows: list[BarrierRow], u: np.ndarray) -> list[int]:
-    return [k for k, r in enumerate(rows) if float(r.a @ u[:2] + r.b) <= ACTIVE_TOL]
+def _active(rows: list[BarrierRow], u: np.ndarray, A: np.ndarray | None = None,
+            b: np.ndarray | None = None) -> list[int]:
+    if not rows:
+        return []
+    if A is None or b is None:
+        A, b = _stack(rows)
+    return np.flatnonzero(A @ u[:2] + b <= ACTIVE_TOL).tolist()
 
 
 def least_violating(rows: list[BarrierRow], u_min: np.ndarray, u_max: np.ndarray) -> np.ndarray:
@@ -176,13 +181,13 @@ def safety_filter(u_pf: np.ndarray, rows: list[BarrierRow], u_min: np.ndarray,
     """(4.5): the command closest to u_pf that satisfies every barrier row."""
     u_pf = np.clip(np.asarray(u_pf, float), u_min, u_max)
     A, b = _stack(rows)
-    if np.all(A @ u_pf + b >= 0):
+    if (A @ u_pf + b >= 0).all():
         return QPOutcome(u_pf, "bypass", 0.0, "")
     res = solve_qp(2 * np.eye(2), -2 * u_pf, G=-A, h_u=b, x_l=u_min, x_u=u_max)
     if res.x is None:
         return _fallback(rows, u_min, u_max, res.solve_us, res.status)
     u = np.clip(res.x, u_min, u_max)
-    return QPOutcome(u, "solved", res.solve_us, res.status, _active(rows, u))
+    return QPOutcome(u, "solved", res.solve_us, res.status, _active(rows, u, A, b))
 
 
 def clf_row(e: np.ndarray, pose: np.ndarray, eps: np.ndarray, grad_pd: np.ndarray,
@@ -198,14 +203,22 @@ def clf_cbf_qp(clf: tuple[np.ndarray, float], rows: list[BarrierRow], q: float,
                u_min: np.ndarray, u_max: np.ndarray) -> QPOutcome:
     """(4.23) with x = [v_f, omega, mu]; row order: CLF, then `rows`."""
     A, b = _stack(rows)
-    G = np.vstack([np.r_[clf[0], -1.0], np.hstack([-A, np.zeros((len(rows), 1))])])
-    h_u = np.r_[clf[1], b]
+    m = len(rows)
+    G = np.zeros((m + 1, 3))
+    G[0, :2] = clf[0]
+    G[0, 2] = -1.0
+    G[1:, :2] = -A
+    h_u = np.empty(m + 1)
+    h_u[0] = clf[1]
+    h_u[1:] = b
     res = solve_qp(np.diag([2.0, 2.0, 2.0 * q]), np.zeros(3), G=G, h_u=h_u,
-                   x_l=np.r_[u_min, -np.inf], x_u=np.r_[u_max, np.inf])
+                   x_l=np.array([u_min[0], u_min[1], -np.inf]),
+                   x_u=np.array([u_max[0], u_max[1], np.inf]))
     if res.x is None:
         return _fallback(rows, u_min, u_max, res.solve_us, res.status)
     u = np.clip(res.x[:2], u_min, u_max)
-    return QPOutcome(u, "solved", res.solve_us, res.status, _active(rows, u), float(res.x[2]))
+    return QPOutcome(u, "solved", res.solve_us, res.status, _active(rows, u, A, b),
+                     float(res.x[2]))
 
 
 def _fallback(rows: list[BarrierRow], u_min: np.ndarray, u_max: np.ndarray, solve_us: float,

@@ -63,6 +63,7 @@ point; on a straight path at speed theta the steady lag is L = (2 theta / (p1 al
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -152,10 +153,10 @@ def closing_in(x_d: np.ndarray, grad: np.ndarray, estimates: list[NeighbourEstim
 
 
 def _unit(v: np.ndarray, fallback: np.ndarray) -> tuple[np.ndarray, float]:
-    d = float(np.hypot(*v))
+    d = math.hypot(v[0], v[1])
     if d > 1e-12:
         return v / d, d
-    f = float(np.hypot(*fallback))
+    f = math.hypot(fallback[0], fallback[1])
     return (fallback / f if f > 1e-12 else np.array([1.0, 0.0])), 0.0
 
 
@@ -166,7 +167,7 @@ def consensus_clf(gamma: float, neighbours: Sequence[NeighbourEstimate]) -> floa
     row demands a rate ~ p2 V / dV/dgamma_i there, and the rate chatters between +-theta_max)."""
     if not neighbours:
         return 0.0
-    mean = float(np.mean([n.gamma for n in neighbours]))
+    mean = math.fsum(n.gamma for n in neighbours) / len(neighbours)
     return len(neighbours) * (gamma - mean) ** 2
 
 
@@ -192,7 +193,7 @@ def cooperative_rate(gamma: float, x_d: np.ndarray, grad: np.ndarray,
         peers = [n for n in neighbours if n.consensus]
         # V_ci = n (gamma_i - gamma_bar)^2; Vc_dot = 2 n (gamma_i - gamma_bar)(theta_i - theta_bar)
         a = 2.0 * sum(gamma - n.gamma for n in peers)
-        b = a * float(np.mean([n.theta for n in peers])) if peers else 0.0
+        b = a * (math.fsum(n.theta for n in peers) / len(peers)) if peers else 0.0
         rows.append([a, -1.0])
         lo.append(-np.inf)
         hi.append(b - gains.alpha2 * consensus_clf(gamma, peers))
@@ -210,7 +211,7 @@ def cooperative_rate(gamma: float, x_d: np.ndarray, grad: np.ndarray,
         hi.append(np.inf)
         ids.append(n.id)
         offsets.append(rhs)
-    P = np.diag([2.0, 2.0 * gains.p2])
+    P = np.array([[2.0, 0.0], [0.0, 2.0 * gains.p2]])
     c = np.array([-2.0 * gains.v_d, 0.0])
     prev = None if theta_prev is None else np.array([theta_prev, 0.0])
     change = np.array([gains.accel_max * dt, np.inf])
@@ -284,7 +285,7 @@ def safe_pf_command(x: np.ndarray, x_d: np.ndarray, grad: np.ndarray, theta: flo
         hi.append(np.inf)
         ids.append(n.id)
         offsets.append(rhs)
-    P = np.diag([2.0, 2.0, 2.0 * gains.p1])
+    P = np.array([[2.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 2.0 * gains.p1]])
     prev = None if u_prev is None else np.array([*np.asarray(u_prev, float)[:2], 0.0])
     change = np.array([gains.u_accel_max * dt] * 2 + [np.inf])
     x_l, x_u = _rate_box(prev, change, np.array([gains.u_max, gains.u_max, np.inf]))

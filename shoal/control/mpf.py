@@ -7,6 +7,9 @@ frame, `grad_t` its derivative with respect to the path variable gamma.
 
 from __future__ import annotations
 
+import functools
+import math
+
 import numpy as np
 
 from shoal.control.pf import delta_eps, pf_error, rot
@@ -35,7 +38,7 @@ def mpf_error(pose: np.ndarray, eps: np.ndarray, p_d: np.ndarray) -> np.ndarray:
 
 def sliding_term(e: np.ndarray, rho: float, eps_w: float) -> np.ndarray:
     """w(e) = rho e/|e| if |e| >= eps_w, else rho e/eps_w (3.10): boundary layer eps_w."""
-    n = float(np.hypot(*e))
+    n = math.hypot(e[0], e[1])
     return rho * e / max(n, eps_w)
 
 
@@ -60,7 +63,15 @@ def rmpf_law(e: np.ndarray, psi: float, psi_t: float, p_d_t: np.ndarray, grad_t:
            + r_t @ rt @ grad_t * gamma_dot - w)
     if d_hat is not None:
         rhs = rhs - d_hat
-    return np.linalg.pinv(delta_eps(eps)) @ rhs, w
+    return _delta_eps_pinv(float(eps[0]), float(eps[1])) @ rhs, w
+
+
+@functools.lru_cache(maxsize=64)
+def _delta_eps_pinv(eps_x: float, eps_y: float) -> np.ndarray:
+    """Delta_eps^+ (2.25), the same for every step of a controller: computed once per eps."""
+    out = np.linalg.pinv(delta_eps(np.array([eps_x, eps_y])))
+    out.flags.writeable = False
+    return out
 
 
 def turning_override(e: np.ndarray, eps: np.ndarray, v_c: float, omega_c: float) -> np.ndarray:

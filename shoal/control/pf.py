@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
 def rot(phi: float) -> np.ndarray:
-    c, s = np.cos(phi), np.sin(phi)
+    c, s = math.cos(phi), math.sin(phi)
     return np.array([[c, -s], [s, c]])
 
 

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 from scipy.interpolate import BSpline, PPoly
+from scipy.linalg import lapack
 from scipy.optimize import minimize_scalar
 
 from shoal.errors import ScenarioError
@@ -81,9 +82,8 @@ class SpanTable:
 
     On each span, h(B(rho)) is a polynomial of degree 2k in the local parameter; its minimum is
     at a span end or at a real root of its derivative in the span. The span polynomials of
-    all curves come from one matrix product, the derivative roots of all spans of one degree
-    from one batched eigenvalue call on their companion matrices (built as numpy's
-    `polyroots` builds them).
+    all curves come from one matrix product, the derivative roots from the eigenvalues of
+    their companion matrices (built as numpy's `polyroots` builds them).
 
     Broad phase, exact: with lam the smaller eigenvalue of H, h >= lam |B - center|^2 / 2 -
     1/2, and span j lies in its disc (centre c_j, radius r_j), so h >= lb_j = lam max(0,
@@ -230,8 +230,8 @@ def _span_roots(poly: np.ndarray, width: np.ndarray, deriv: np.ndarray | None = 
     """Real roots in [0, width_j] of the derivative of each span polynomial, as (rows, roots)
     in row order, each row's roots ascending.
 
-    Rows of one degree share one batched eigenvalue call on their companion matrices, built
-    as numpy's `polyroots` builds them (so the same roots as polyroots row by row)."""
+    Each row's roots are the eigenvalues of its companion matrix, built as numpy's
+    `polyroots` builds it (so the roots of polyroots)."""
     if deriv is None:
         deriv = np.arange(1, poly.shape[1], dtype=float)
     d = poly[:, 1:] * deriv  # derivative coefficients, lowest first
@@ -268,15 +268,25 @@ def _roots_of_degree(c: np.ndarray, rows: np.ndarray, dg: int, width: np.ndarray
     base = _COMPANIONS.get(dg)
     if base is None:
         base = _COMPANIONS[dg] = np.eye(dg, k=-1)  # ones below the diagonal
-    mat = np.repeat(base[None], len(c), axis=0)
-    mat[:, :, -1] = -(c[:, :-1] / c[:, -1:])
-    roots = np.sort(np.linalg.eigvals(mat), axis=1)
-    real = roots.real
-    ok = (real >= 0) & (real <= width[rows][:, None])
-    if roots.dtype.kind == "c":
-        ok &= np.abs(roots.imag) <= 1e-9 * (1 + np.abs(real))
-    r_idx, c_idx = np.nonzero(ok)
-    return rows[r_idx], real[r_idx, c_idx]
+    last = -(c[:, :-1] / c[:, -1:])
+    out_j, out_r = [], []
+    for i, col in enumerate(last):
+        mat = base.copy(order="F")
+        mat[:, -1] = col
+        # LAPACK dgeev directly, as numpy's eigvals calls it (its wrapper costs more than
+        # the few small matrices here)
+        wr, wi, _, _, info = lapack.dgeev(mat, compute_vl=0, compute_vr=0, overwrite_a=1)
+        if info != 0:
+            raise np.linalg.LinAlgError("eigenvalues did not converge")
+        order = np.lexsort((wi, wr))  # ascending as complex numbers, as polyroots sorts
+        real, imag = wr[order], wi[order]
+        ok = (np.abs(imag) <= 1e-9 * (1 + np.abs(real))) & (real >= 0) \
+            & (real <= width[rows[i]])
+        out_r.append(real[ok])
+        out_j.append(np.full(int(ok.sum()), rows[i]))
+    if not out_j:
+        return np.zeros(0, int), np.zeros(0)
+    return np.concatenate(out_j), np.concatenate(out_r)
 
 
 @dataclass(frozen=True)
