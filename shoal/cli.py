@@ -23,10 +23,15 @@ def _interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
-def build_parser() -> argparse.ArgumentParser:
+PROCESSES = ("world", "agent", "supervisor", "recorder", "router")  # fleet processes
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """Every command's parser, or only `only`'s: a fleet process does not import the other
+    commands' modules (the equilibria analysis, the launcher: 0.5 s and 40 MB per process)."""
     parser = argparse.ArgumentParser(prog="shoal", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMANDS:
+    for name in COMMANDS if only is None else (only,):
         try:
             module = importlib.import_module(f"shoal.commands.{name}")
         except ModuleNotFoundError as exc:
@@ -38,7 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser(argv[0] if argv and argv[0] in PROCESSES else None)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

@@ -240,11 +240,17 @@ class SeriesLog:
         return out
 
 
-def max_rss_mb() -> float:
-    """Peak resident memory of this process (MB)."""
-    import resource
-
-    return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1)
+def max_rss_mb() -> float | None:
+    """Peak resident memory of this process image (VmHWM, MB). Not getrusage's ru_maxrss: on
+    Linux it carries the launcher's RSS over fork + exec into every child."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return round(int(line.split()[1]) / 1024.0, 1)
+    except OSError:
+        pass
+    return None
 
 
 def json_default(x: Any) -> Any:

@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
-from scipy.interpolate import BSpline
 
 from shoal.errors import ScenarioError
 
@@ -102,6 +101,8 @@ class BSplinePath:
         if not 1 <= degree < len(c):
             raise ValueError(f"degree must be in [1, {len(c) - 1}] for {len(c)} control points")
         self.control_points, self.degree = c, degree
+        from scipy.interpolate import BSpline  # only B-spline paths pay scipy's import (0.3 s)
+
         self.spline = BSpline(clamped_knots(len(c), degree), c, degree)
         self._d1 = self.spline.derivative(1)
         self._d2 = self.spline.derivative(2) if degree >= 2 else None
