@@ -183,7 +183,8 @@ def main() -> int:
     rtt = zenoh_rtt()
     load1 = os.getloadavg()
     print(f"load average before / after: {load0[0]:.2f} / {load1[0]:.2f}")
-    print(f"{'vehicles':>8} {'floor x':>8} {'shoal x':>8} {'shoal/floor':>11}   runs (floor | shoal)")
+    print(f"{'vehicles':>8} {'floor x':>8} {'shoal x':>8} {'shoal/floor':>11}   "
+          "runs (floor | shoal)")
     for p in pairs:
         print(f"{p['vehicles']:>8} {p['floor_speed_ratio']:>8} {p['shoal_speed_ratio']:>8} "
               f"{p['shoal_over_floor']:>11}   {p['floor_runs']} | {p['shoal_runs']}")

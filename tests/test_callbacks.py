@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
+from fleet import SCENARIOS, wait_for
 
 from agents import process as agent_process
 from proto import Clock, Command, Diagnostics, Keys, PathInfo, Priorities, VehicleState, encode
@@ -22,7 +23,6 @@ from shoal.node import Node
 from shoal.transport import ZenohBus, ZenohOptions, free_port
 from simworld import world as world_process
 from supervisor import process as supervisor_process
-from fleet import SCENARIOS, wait_for
 
 CALLBACK_BOUND_S = 0.05  # a hand-over is a queue put (microseconds); 50 ms is "it blocked"
 MESSAGES = 200
