@@ -14,7 +14,6 @@ from typing import Any
 import numpy as np
 
 from shoal.errors import ScenarioError
-from shoal.geometry.ellipse import box_corners
 
 OBSTACLE_KEYS = {"id", "center", "length", "width", "heading", "velocity", "name"}
 
@@ -69,7 +68,17 @@ def obstacle_poses(obstacles: list[Obstacle], t: float) -> np.ndarray:
     """(M, 3) poses [x, y, heading] at time t (constant velocity)."""
     if not obstacles:
         return np.zeros((0, 3))
-    return np.array([np.r_[o.center + o.velocity * t, o.heading] for o in obstacles])
+    center = np.array([o.center for o in obstacles]) + np.array([o.velocity for o in obstacles]) * t
+    return np.c_[center, [o.heading for o in obstacles]]
+
+
+def box_corners_many(poses: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    """(M, 4, 2) corners of M boxes, poses (M, 3), sizes (M, 2) [length, width]: `box_corners`
+    for all at once (same corner order)."""
+    half = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]])[None] * sizes[:, None] / 2
+    cos, sin = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    return poses[:, None, :2] + np.stack([cos * half[..., 0] - sin * half[..., 1],
+                                          sin * half[..., 0] + cos * half[..., 1]], axis=-1)
 
 
 def detect_obstacles(vehicle_poses: np.ndarray, obstacle_poses: np.ndarray,
@@ -77,20 +86,16 @@ def detect_obstacles(vehicle_poses: np.ndarray, obstacle_poses: np.ndarray,
                      sensor_range: float) -> list[dict[int, np.ndarray]]:
     """Per vehicle (in the order of `vehicle_poses`, (N, 3)), the obstacles whose nearest box
     corner or centre is within `sensor_range` of the vehicle position: id -> 4x2 corners.
-    `obstacle_sizes` is (M, 2) [length, width]."""
+    `obstacle_sizes` is (M, 2) [length, width]. All N x M distances in one numpy pass."""
     vehicle_poses = np.atleast_2d(np.asarray(vehicle_poses, float))
-    boxes = {oid: box_corners(p[:2], s[0], s[1], p[2])
-             for oid, p, s in zip(obstacle_ids, np.atleast_2d(obstacle_poses),
-                                  np.atleast_2d(obstacle_sizes), strict=True)}
-    out: list[dict[int, np.ndarray]] = []
-    for pose in vehicle_poses:
-        seen = {}
-        for oid, corners in boxes.items():
-            pts = np.vstack([corners, corners.mean(axis=0)])
-            if np.min(np.linalg.norm(pts - pose[:2], axis=1)) <= sensor_range:
-                seen[oid] = corners
-        out.append(seen)
-    return out
+    poses = np.atleast_2d(np.asarray(obstacle_poses, float))
+    if len(obstacle_ids) != len(poses):
+        raise ValueError(f"{len(obstacle_ids)} obstacle ids for {len(poses)} obstacle poses")
+    corners = box_corners_many(poses, np.atleast_2d(np.asarray(obstacle_sizes, float)))
+    pts = np.concatenate([corners, corners.mean(axis=1, keepdims=True)], axis=1)  # (M, 5, 2)
+    gap = pts[None] - vehicle_poses[:, None, None, :2]
+    seen = np.sqrt((gap * gap).sum(axis=-1)).min(axis=-1) <= sensor_range  # (N, M)
+    return [{obstacle_ids[m]: corners[m] for m in np.flatnonzero(row)} for row in seen]
 
 
 def detect_from_scenario(obstacles: list[Obstacle], vehicle_poses: np.ndarray, t: float,
