@@ -18,8 +18,6 @@ from scipy.optimize import minimize_scalar
 
 from shoal.control.pf import rot
 
-S = np.array([[0.0, -1.0], [1.0, 0.0]])  # dR/dphi = R S = S R (sec. 0)
-
 
 def ellipse_matrix(angle: float, axes: np.ndarray) -> np.ndarray:
     """H = R(angle) diag(1/a^2, 1/b^2) R(angle)'  (4.8)."""

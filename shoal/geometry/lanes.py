@@ -217,14 +217,6 @@ def _pad(c: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
-def _polyval_rows(coef: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Evaluate row-wise polynomials (lowest order first) at one t per row (Horner)."""
-    acc = np.zeros(len(t))
-    for i in range(coef.shape[1] - 1, -1, -1):
-        acc = acc * t + coef[:, i]
-    return acc
-
-
 def _span_roots(poly: np.ndarray, width: np.ndarray, deriv: np.ndarray | None = None
                 ) -> tuple[np.ndarray, np.ndarray]:
     """Real roots in [0, width_j] of the derivative of each span polynomial, as (rows, roots)
