@@ -7,7 +7,7 @@
 #
 # Security (docs/faults.md): the router authenticates every service (Zenoh usrpwd) and applies
 # the access control in deploy/zenohd.json5 (each vehicle puts only on its own keys, only the
-# world puts vehicle state, only the supervisor priorities). Credentials are the secret
+# world puts the clock (with the vehicle states), only the supervisor priorities). Credentials are the secret
 # shoal_credentials, read from ./secrets/credentials: one `user:password` line for each of
 # world, supervisor, recorder, launcher, bridge, agent-1, agent-2, agent-3. Create it yourself
 # (e.g. `for u in ...; do echo "$u:$(openssl rand -base64 18)"; done > secrets/credentials`,

@@ -1,13 +1,15 @@
 """The vehicle process loop: receive -> observe -> controller.step -> emit, on the main thread.
 
-Each agent answers its own VehicleState (tick k) with a Command tagged k, publishes
-Diagnostics every step and PathInfo at network.path_rate (sim time). Messages from other
+Each agent answers its own VehicleState of the world's tick-k Clock with a Command tagged k
+(carrying the step's Diagnostics), and publishes PathInfo at network.path_rate (sim time).
+The Clock also brings the target reports and this vehicle's detections. Messages from other
 vehicles and from targets pass through the link emulation of shoal.net (loss and latency at the
 receiving end, seeded per link) and are delivered to the controller when their sim time comes.
 
 The handlers (`on_*`) run on the main loop (`Node.run_until`) and only fold a message into the
-agent's state; a VehicleState makes it the pending tick, which `run` steps once its inputs are
-in (lockstep: the waits below, each bounded by PATH_WAIT_S and counted when it times out).
+agent's state; a Clock makes its VehicleState the pending tick, which `run` steps once its
+inputs are in (lockstep: the waits below, each bounded by PATH_WAIT_S and counted when it times
+out).
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ class Agent:
         if index is None:
             raise SystemExit(f"agent: vehicle {vid} is not in the scenario")
         self.vehicle = sc["vehicles"][index]
+        self.index = index  # its place in the Clock's states (the world keeps scenario order)
         self.controller = make_controller(self.vehicle, sc, f"vehicles[{index}]")
         self.dt = 1.0 / sc["run"]["control_rate"]
         self.path_period = 1.0 / sc["network"]["path_rate"]
@@ -77,7 +80,6 @@ class Agent:
                                       {v["id"] for v in sc["vehicles"]})
         # the neighbours whose PathInfo the controller uses (None: all)
         self.path_sources: set[int] | None = getattr(self.controller, "path_sources", None)
-        self.world_heard: dict[float, int] = {}  # tick time -> world messages heard for it
         self.lockstep = sc["run"]["mode"] == "lockstep"
         self.priority_order = bool(sc["network"]["priority_order"])
         self.desired_priority = {v["id"]: int(v.get("priority", v["id"])) for v in sc["vehicles"]}
@@ -141,25 +143,13 @@ class Agent:
         return all(self.path_heard.get(j, -1.0) >= t_prev - 1e-6 for j in self.live_agents
                    if j != self.vid and (self.path_sources is None or j in self.path_sources))
 
-    def _world_ready(self, msg: VehicleState) -> bool:
-        """The world's messages of this tick (targets, detections) come first."""
-        return not msg.pre or self.world_heard.get(round(msg.t, 6), 0) >= msg.pre
-
-    def _heard_from_world(self, t: float) -> None:
-        t = round(t, 6)
-        self.world_heard[t] = self.world_heard.get(t, 0) + 1
-
-    def on_target(self, key: str, msg: TargetState) -> None:
-        self._heard_from_world(msg.t)
+    def on_target(self, msg: TargetState) -> None:
         t_rx = self.link(f"target{msg.id}->vehicle{self.vid}").deliver(
             msg.t, self.pose[:2], np.asarray(msg.pose[:2]))
         if t_rx is not None:
             self._queue(t_rx, "target", msg)
 
-    def on_obstacles(self, key: str, msg: Obstacles) -> None:
-        if msg.observer != self.vid:
-            return
-        self._heard_from_world(msg.t)
+    def on_obstacles(self, msg: Obstacles) -> None:
         corners = np.asarray(msg.corners, float).reshape(-1, 4, 2)
         for oid, c in zip(msg.ids, corners, strict=True):
             if oid not in self.obstacles:
@@ -186,8 +176,25 @@ class Agent:
         self.recorder_up = self.recorder_up or up
 
     def on_clock(self, key: str, msg: Clock) -> None:
+        """The world's tick: its target reports and this vehicle's detections are folded in
+        first, then this vehicle's state becomes the pending tick."""
         if msg.final:
             self.node.stop.set()  # the world ended the run: nothing left to answer
+            return
+        if msg.paused or not msg.states:
+            return
+        for target in msg.targets:
+            self.on_target(target)
+        for det in msg.detections:
+            if det.observer == self.vid:
+                self.on_obstacles(det)
+        state = msg.states[self.index] if self.index < len(msg.states) else None
+        if state is None or state.id != self.vid:  # not in scenario order: look it up
+            state = next((st for st in msg.states if st.id == self.vid), None)
+        if state is not None:
+            if self.state is not None:
+                self.node.wait_timeouts["ticks_skipped"] += 1  # a newer tick came first
+            self.state = state
 
     def on_supervisor_alive(self, key: str, up: bool) -> None:
         """The supervisor went away: keep the last priority vector, report the time."""
@@ -220,15 +227,9 @@ class Agent:
                                                msg.seq)
                     self.new_target = True
 
-    def on_state(self, key: str, msg: VehicleState) -> None:
-        if msg.id == self.vid:
-            if self.state is not None:
-                self.node.wait_timeouts["ticks_skipped"] += 1  # a newer tick came first
-            self.state = msg
-
     def _inputs_ready(self, msg: VehicleState) -> bool:
-        return (self._world_ready(msg) and self._neighbour_paths_ready(msg.t)
-                and (not self.priority_order or self._higher_priority_ready(msg.t)))
+        return self._neighbour_paths_ready(msg.t) \
+            and (not self.priority_order or self._higher_priority_ready(msg.t))
 
     def run(self) -> None:
         """receive -> observe -> step -> emit, until the stop flag."""
@@ -237,8 +238,7 @@ class Agent:
             msg = self.state
             if self.lockstep and not run_until(lambda m=msg: self._inputs_ready(m), PATH_WAIT_S) \
                     and not self.node.stop.is_set():
-                for name, ok in (("world", self._world_ready(msg)),
-                                 ("paths", self._neighbour_paths_ready(msg.t)),
+                for name, ok in (("paths", self._neighbour_paths_ready(msg.t)),
                                  ("priority", not self.priority_order
                                   or self._higher_priority_ready(msg.t))):
                     self.node.wait_timeouts[name] += not ok
@@ -250,8 +250,6 @@ class Agent:
     def step(self, msg: VehicleState) -> None:
         self.pose = np.asarray(msg.pose)
         self.t = msg.t
-        for old in [k for k in self.world_heard if k < msg.t - 1e-6]:
-            del self.world_heard[old]
         self._deliver_due(msg.t)
         obs = Observation(t=msg.t, dt=self.dt, tick=msg.tick, pose=self.pose,
                           vel=np.asarray(msg.vel), neighbours=dict(self.neighbours),
@@ -312,16 +310,16 @@ class Agent:
         u = [float(out.u[0]), float(out.u[1])]
         self.last_u = np.asarray(u)
         fallback = bool(out.qp and out.qp.fallback)
-        node.publish(keys.cmd(self.vid), Command(id=self.vid, tick=state.tick, u=u,
-                                                 fallback=fallback))
         values = {k: float(v) for k, v in out.values.items() if math.isfinite(v)}
         values.setdefault("gamma", float(out.gamma))
         values.setdefault("gamma_dot", float(out.gamma_dot))
         qp = out.qp
-        node.publish(keys.diag(self.vid), Diagnostics(
+        diag = Diagnostics(
             id=self.vid, tick=state.tick, t=state.t, values=values,
             qp_status=qp.status if qp else "", qp_solve_us=float(qp.solve_us) if qp else 0.0,
-            active=list(qp.active) if qp else [], active_gamma=list(qp.active_gamma) if qp else []))
+            active=list(qp.active) if qp else [], active_gamma=list(qp.active_gamma) if qp else [])
+        node.publish(keys.cmd(self.vid), Command(id=self.vid, tick=state.tick, u=u,
+                                                 fallback=fallback, diag=diag))
         if qp and qp.status in ("infeasible", "fallback") and not self.qp_infeasible_reported:
             self.qp_infeasible_reported = True  # one Event per run; all are counted in series
             node.publish(keys.events, Event(t=state.t, level="warning", source=f"agent-{self.vid}",
@@ -346,13 +344,10 @@ class Agent:
 
 def subscribe(node: Node, agent: Agent) -> None:
     """Every subscription of a vehicle process; the handlers run on the main loop."""
-    keys, vid = node.keys, agent.vid
+    keys = node.keys
     for source in ["*"] if agent.path_sources is None else sorted(agent.path_sources):
         node.subscribe(keys.path(source), PathInfo, agent.on_path)
-    node.subscribe(keys.target("*"), TargetState, agent.on_target)
-    node.subscribe(keys.obstacles, Obstacles, agent.on_obstacles)
     node.subscribe(keys.priorities, Priorities, agent.on_priorities)
-    node.subscribe(keys.state(vid), VehicleState, agent.on_state)
     node.subscribe(keys.clock, Clock, agent.on_clock)
     node.watch_alive(keys.alive("world", 0), agent.on_world_alive)
     node.watch_alive(keys.alive("agent", "*"), agent.on_agent_alive)

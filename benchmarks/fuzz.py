@@ -40,9 +40,7 @@ def main() -> int:
             info = run_info(out)
             sc = load(ROOT / "scenarios" / "default.toml")
             keys = Keys(info["run_id"])
-            targets = fleet_targets(keys, [v["id"] for v in sc["vehicles"]],
-                                    [int(t.get("id", i + 1)) for i, t in
-                                     enumerate(sc["targets"])])
+            targets = fleet_targets(keys, [v["id"] for v in sc["vehicles"]])
             bus = ZenohBus(ZenohOptions(connect=[info["endpoint"]]))
             ticks: list[int] = []
             bus.subscribe(keys.clock, clock_ticks(ticks))

@@ -1,12 +1,11 @@
 """The key space of one run. Every key a Shoal process uses is built here (docs/protocol.md).
 
-    shoal/<run>/clock                          world -> all      Clock (tick, sim time)
-    shoal/<run>/vehicle/<id>/state             world -> agent    VehicleState (measured)
-    shoal/<run>/vehicle/<id>/cmd               agent -> world    Command (tagged with the tick)
+    shoal/<run>/clock                          world -> all      Clock (tick, sim time, the
+                                                                 tick's VehicleStates, target
+                                                                 reports, detections)
+    shoal/<run>/vehicle/<id>/cmd               agent -> world    Command (tagged with the tick,
+                                                                 with the step's Diagnostics)
     shoal/<run>/vehicle/<id>/path              agent -> agents   PathInfo (gamma, pose, control)
-    shoal/<run>/vehicle/<id>/diag              agent -> recorder Diagnostics
-    shoal/<run>/target/<id>/state              world -> agents   TargetState (lossy, <= 1 Hz)
-    shoal/<run>/obstacles                      world -> agents   Obstacles (detections)
     shoal/<run>/supervisor/priorities          supervisor -> agents Priorities
     shoal/<run>/control                        bridge/launcher -> world FleetControl (pause, stop)
     shoal/<run>/events                         any -> recorder   Event (log lines for people)
@@ -17,10 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-KEY_CLASSES = (
-    "clock", "state", "cmd", "path", "diag", "target", "obstacles", "priorities", "control",
-    "events", "other",
-)
+KEY_CLASSES = ("clock", "cmd", "path", "priorities", "control", "events", "other")
 
 
 @dataclass(frozen=True)
@@ -41,8 +37,6 @@ class Keys:
     def clock(self) -> str:
         return f"shoal/{self.run}/clock"
 
-    def state(self, vid: int | str) -> str:
-        return f"shoal/{self.run}/vehicle/{vid}/state"
 
     def cmd(self, vid: int | str) -> str:
         return f"shoal/{self.run}/vehicle/{vid}/cmd"
@@ -50,15 +44,7 @@ class Keys:
     def path(self, vid: int | str) -> str:
         return f"shoal/{self.run}/vehicle/{vid}/path"
 
-    def diag(self, vid: int | str) -> str:
-        return f"shoal/{self.run}/vehicle/{vid}/diag"
 
-    def target(self, tid: int | str) -> str:
-        return f"shoal/{self.run}/target/{tid}/state"
-
-    @property
-    def obstacles(self) -> str:
-        return f"shoal/{self.run}/obstacles"
 
     @property
     def priorities(self) -> str:
@@ -81,15 +67,13 @@ class Keys:
 
 
 def key_class(key: str) -> str:
-    """The class of a key, for counting messages by kind ('state', 'cmd', 'path', ...)."""
+    """The class of a key, for counting messages by kind ('clock', 'cmd', 'path', ...)."""
     parts = key.split("/")
     if len(parts) < 3:
         return "other"
     rest = parts[2:]
-    if rest[0] in ("vehicle", "target") and len(rest) >= 3:
+    if rest[0] == "vehicle" and len(rest) >= 3:
         kind = rest[2]
-        if rest[0] == "target":
-            return "target"
         return kind if kind in KEY_CLASSES else "other"
     if rest[0] == "supervisor":
         return "priorities"
@@ -99,7 +83,7 @@ def key_class(key: str) -> str:
 def vehicle_id_of(key: str) -> int | None:
     """The vehicle id in `shoal/<run>/vehicle/<id>/...`, or None."""
     parts = key.split("/")
-    if len(parts) >= 4 and parts[2] in ("vehicle", "target"):
+    if len(parts) >= 4 and parts[2] == "vehicle":
         try:
             return int(parts[3])
         except ValueError:

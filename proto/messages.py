@@ -54,7 +54,6 @@ def _vec(n: int) -> Any:
 
 NonNegative = _float(0.0)
 MaybeId = _int()  # 0 = none
-Count = _int(0, MAX_ARRAY)
 Vec2, Vec3 = _vec(2), _vec(3)
 
 
@@ -69,38 +68,78 @@ class Message(msgspec.Struct, tag_field="k", forbid_unknown_fields=True, kw_only
         return {n: getattr(self, n) for n in self.__struct_fields__ if n != "v"}
 
 
-class Clock(Message, tag="clock"):
-    """World clock. In lockstep, agents answer tick `tick` with a Command tagged `tick`."""
-
-    tick: Tick
-    t: NonNegative
-    dt: NonNegative
-    paused: bool = False
-    final: bool = False
-
-
 class VehicleState(Message, tag="state"):
-    """Measured state of one vehicle at `tick` (noise per the scenario).
-
-    pose = [x, y, psi] (east, north, heading from east, rad); vel = [v_f, omega] for a unicycle,
-    [vx, vy] for an integrator. `pre` counts the messages of this tick the world published for
-    this vehicle before this one (target reports, its detections): the agent waits for them."""
+    """Measured state of one vehicle at `tick` (noise per the scenario), inside the tick's
+    Clock. pose = [x, y, psi] (east, north, heading from east, rad); vel = [v_f, omega] for a
+    unicycle, [vx, vy] for an integrator."""
 
     id: Id
     tick: Tick
     t: NonNegative
     pose: Vec3
     vel: Vec2
-    pre: Count = 0
+
+
+class TargetState(Message, tag="target"):
+    """A target's report: position and heading (broadcast at most 1 Hz over the lossy link)."""
+
+    id: Id
+    t: NonNegative
+    pose: Vec3
+    seq: Tick = 0
+
+
+class Obstacles(Message, tag="obstacles"):
+    """Detections of one observer: per obstacle its id and the four corners of its bounding box
+    (rows [x, y])."""
+
+    t: NonNegative
+    ids: Ints = []
+    corners: Mat = []  # 4 rows per obstacle, in the order of `ids`
+    observer: MaybeId = 0
+
+
+class Clock(Message, tag="clock"):
+    """The world's tick: sim time, and everything the world measured for this tick, in one
+    message (one put per tick instead of one per vehicle): every vehicle's measured state, the
+    target reports due this tick, each vehicle's obstacle detections. In lockstep, agents answer
+    tick `tick` with a Command tagged `tick`. A paused or final Clock carries no measurements."""
+
+    tick: Tick
+    t: NonNegative
+    dt: NonNegative
+    paused: bool = False
+    final: bool = False
+    states: Annotated[list[VehicleState], msgspec.Meta(max_length=MAX_ARRAY)] = []
+    targets: Annotated[list[TargetState], msgspec.Meta(max_length=MAX_ARRAY)] = []
+    detections: Annotated[list[Obstacles], msgspec.Meta(max_length=MAX_ARRAY)] = []
+
+
+class Diagnostics(Message, tag="diag"):
+    """Per-step diagnostics of an agent, inside its Command. `values` holds named scalars
+    (path_error, gamma, ...); `active`/`active_gamma` the ids of its active barrier rows (the
+    supervisor's consistency graph, 4.35)."""
+
+    id: Id
+    tick: Tick
+    t: NonNegative
+    values: FMap = {}
+    qp_status: Str = ""
+    qp_solve_us: NonNegative = 0.0
+    active: Ints = []
+    active_gamma: Ints = []
 
 
 class Command(Message, tag="cmd"):
-    """Control command of vehicle `id` for tick `tick`: u = [v_f, omega] or [ux, uy]."""
+    """Control command of vehicle `id` for tick `tick`: u = [v_f, omega] or [ux, uy], with the
+    step's diagnostics (one put per agent and tick; the world reads u, the supervisor and the
+    recorder the diagnostics)."""
 
     id: Id
     tick: Tick
     u: Vec2
     fallback: bool = False
+    diag: Diagnostics | None = None
 
 
 class PathInfo(Message, tag="path"):
@@ -114,37 +153,6 @@ class PathInfo(Message, tag="path"):
     u: Vec2
     seq: Tick = 0
     extra: FMap = {}
-
-
-class Diagnostics(Message, tag="diag"):
-    """Per-step diagnostics of an agent. `values` holds named scalars (path_error, gamma, ...)."""
-
-    id: Id
-    tick: Tick
-    t: NonNegative
-    values: FMap = {}
-    qp_status: Str = ""
-    qp_solve_us: NonNegative = 0.0
-    active: Ints = []
-    active_gamma: Ints = []
-
-
-class TargetState(Message, tag="target"):
-    """A target's report: position and heading (broadcast at most 1 Hz over the lossy link)."""
-
-    id: Id
-    t: NonNegative
-    pose: Vec3
-    seq: Tick = 0
-
-
-class Obstacles(Message, tag="obstacles"):
-    """Detections: per obstacle its id and the four corners of its bounding box (rows [x, y])."""
-
-    t: NonNegative
-    ids: Ints = []
-    corners: Mat = []  # 4 rows per obstacle, in the order of `ids`
-    observer: MaybeId = 0
 
 
 class Priorities(Message, tag="priorities"):
@@ -197,10 +205,11 @@ def decode(payload: bytes, expected: type[Message] | None = None) -> Message:
         raise DecodeError(_explain(payload, expected, exc)) from None
     except msgspec.DecodeError as exc:
         raise DecodeError(f"not msgpack: {exc}") from None
-    if isinstance(msg, Obstacles):
-        if len(msg.corners) != 4 * len(msg.ids):
+    for det in (msg,) if isinstance(msg, Obstacles) else \
+            msg.detections if isinstance(msg, Clock) else ():
+        if len(det.corners) != 4 * len(det.ids):
             raise DecodeError("obstacles: need 4 corner rows per id")
-        if any(len(r) != 2 for r in msg.corners):
+        if any(len(r) != 2 for r in det.corners):
             raise DecodeError("obstacles: corner rows are [x, y]")
     return msg
 

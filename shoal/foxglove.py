@@ -26,9 +26,20 @@ import json
 import math
 from typing import Any
 
+import msgspec
 import numpy as np
 
-from proto import Diagnostics, Event, Message, Obstacles, PathInfo, TargetState, VehicleState
+from proto import (
+    Clock,
+    Command,
+    Diagnostics,
+    Event,
+    Message,
+    Obstacles,
+    PathInfo,
+    TargetState,
+    VehicleState,
+)
 from shoal.mavlink.geo import DEFAULT_ORIGIN, Origin, geodetic_from_local
 from shoal.scene import BodyShape, body_shapes, build_paths, lane_polylines, vehicle_paths
 
@@ -188,8 +199,16 @@ class FoxgloveConverter:
         if t >= self._next_map:
             self._next_map = t + MAP_PERIOD_S
             out.append(("/scene/map", "foxglove.SceneUpdate", self.map_scene(t)))
-        if isinstance(msg, VehicleState):
+        if isinstance(msg, Clock):  # the world's tick: every measurement of it
+            for state in msg.states:
+                out.extend(self._state(state))
+            for part in (*msg.targets, *msg.detections):
+                out.extend(self.convert(key, part, t))
+        elif isinstance(msg, VehicleState):
             out.extend(self._state(msg))
+        elif isinstance(msg, Command):
+            if msg.diag is not None:
+                out.extend(self.convert(key, msg.diag, t))
         elif isinstance(msg, Diagnostics):
             if "gamma" in msg.values:
                 self._gamma[msg.id] = msg.values["gamma"]
@@ -307,5 +326,13 @@ class JsonChannels:
     def write(self, topic: str, schema_name: str, payload: dict[str, Any], log_time: int,
               publish_time: int) -> None:
         self.writer.add_message(channel_id=self.channel(topic, schema_name), log_time=log_time,
-                                publish_time=publish_time,
-                                data=json.dumps(payload, separators=(",", ":")).encode())
+                                publish_time=publish_time, data=_JSON.encode(payload))
+
+
+# compact JSON (msgspec: about 10x json.dumps); numpy scalars become plain numbers
+_JSON = msgspec.json.Encoder(enc_hook=lambda x: x.item() if isinstance(x, np.generic) else
+                             x.tolist() if isinstance(x, np.ndarray) else _unencodable(x))
+
+
+def _unencodable(x: Any) -> Any:
+    raise TypeError(f"{type(x).__name__} is not JSON serializable")

@@ -126,15 +126,13 @@ class Target:
     ident: int = 1
 
 
-def fleet_targets(keys: Keys, vehicle_ids: list[int], target_ids: list[int]) -> list[Target]:
+def fleet_targets(keys: Keys, vehicle_ids: list[int]) -> list[Target]:
     """Every key the world, agents and supervisor subscribe to (docs/protocol.md)."""
     n = len(vehicle_ids)
     out = [Target(keys.clock, Clock, n), Target(keys.control, FleetControl, 1),
-           Target(keys.obstacles, Obstacles, n), Target(keys.priorities, Priorities, n)]
-    for v in vehicle_ids:
-        out += [Target(keys.cmd(v), Command, 1, v), Target(keys.state(v), VehicleState, 1, v),
-                Target(keys.path(v), PathInfo, n, v), Target(keys.diag(v), Diagnostics, 1, v)]
-    out += [Target(keys.target(t), TargetState, n, t) for t in target_ids]
+           Target(keys.priorities, Priorities, n)]
+    for v in vehicle_ids:  # a Command is decoded by the world and the supervisor
+        out += [Target(keys.cmd(v), Command, 2, v), Target(keys.path(v), PathInfo, n, v)]
     return out
 
 

@@ -41,10 +41,9 @@ def add_node_arguments(parser: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(parser)
 
 
-# Streams the lockstep loop depends on use BLOCK congestion control; telemetry (diagnostics,
-# events) uses DROP, so that two processes flooding each other cannot block each other's puts.
-BLOCKING_CLASSES = frozenset({"clock", "state", "cmd", "path", "target", "obstacles",
-                              "priorities", "control"})
+# Streams the lockstep loop depends on use BLOCK congestion control; telemetry (events) uses
+# DROP, so that two processes flooding each other cannot block each other's puts.
+BLOCKING_CLASSES = frozenset({"clock", "cmd", "path", "priorities", "control"})
 
 
 def must_not_drop(key: str) -> bool:
@@ -150,15 +149,14 @@ class Node:
         """Run fn on the main loop after delay_s wall seconds."""
         heapq.heappush(self._timers, (time.monotonic() + delay_s, next(self._timer_seq), fn))
 
-    def run_until(self, done: Callable[[], bool], timeout: float | None = None,
-                  honour_stop: bool = True) -> bool:
+    def run_until(self, done: Callable[[], bool], timeout: float | None = None) -> bool:
         """The main loop: dispatch inbox items (and due timers) on this thread until done()
         is true (returns True), the stop flag is set (False) or `timeout` wall seconds pass
         (returns done()). The caller counts a wait that timed out (`wait_timeouts`)."""
         deadline = None if timeout is None else time.monotonic() + timeout
         get = self.inbox.get
         while not done():
-            if honour_stop and self.stop.is_set():
+            if self.stop.is_set():
                 return False
             now = time.monotonic()
             wait = 1.0 if deadline is None else deadline - now
@@ -179,6 +177,21 @@ class Node:
     def run(self) -> None:
         """Dispatch until the stop flag is set."""
         self.run_until(lambda: False)
+
+    def drain(self, quiet_s: float, cap_s: float) -> int:
+        """After the stop: dispatch what is queued and what still arrives, until nothing came
+        for quiet_s (at most cap_s in all). Returns the items dispatched."""
+        deadline = time.monotonic() + cap_s
+        count = 0
+        while (left := deadline - time.monotonic()) > 0:
+            try:
+                item = self.inbox.get(timeout=min(quiet_s, left))
+            except queue.Empty:
+                break
+            if item is not None:
+                self._dispatch(item)
+                count += 1
+        return count
 
     def _dispatch(self, item: tuple[Any, Any, str, Any]) -> None:
         handler, expected, key, payload = item

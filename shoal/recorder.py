@@ -30,14 +30,14 @@ class Recorder:
         self.json = JsonChannels(self.writer)
         self.foxglove = FoxgloveConverter(node.scenario) if node.scenario["recorder"]["foxglove"] \
             else None
+        if self.foxglove is not None:  # build the map (paths, lanes: scipy) before the run
+            self.foxglove.map_scene(0.0)
         self.raw: dict[str, int] = {}
         self.closed = False
         self.sim_ns = 0
         self.count = 0
-        self.last_rx = time.monotonic()
 
     def on_sample(self, key: str, payload: bytes) -> None:
-        self.last_rx = time.monotonic()
         if not self.closed:
             self.write(key, payload, time.time_ns())
 
@@ -66,12 +66,6 @@ class Recorder:
             for topic, schema, body in self.foxglove.convert(key, msg, t_ns * 1e-9):
                 self.json.write(topic, schema, body, t_ns, wall_ns)
 
-    def drain(self) -> None:
-        """After stop: keep writing until nothing arrived for QUIET_S (at most DRAIN_CAP_S)."""
-        deadline = time.monotonic() + DRAIN_CAP_S
-        while time.monotonic() < deadline and time.monotonic() - self.last_rx < QUIET_S:
-            self.node.run_until(lambda: False, timeout=QUIET_S / 3, honour_stop=False)
-
     def close(self) -> None:
         self.closed = True
         self.writer.finish()
@@ -88,7 +82,7 @@ def main(node: Node) -> int:
     node.subscribe_raw(node.keys.all, rec.on_sample)
     node.announce()
     node.run()
-    rec.drain()
+    node.drain(QUIET_S, DRAIN_CAP_S)  # the backlog, then what still arrives
     rec.close()
     node.write_outputs(None, {"recorded": rec.count})
     return 0

@@ -23,10 +23,12 @@ from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 
 from proto import (
+    Clock,
     Command,
     DecodeError,
     Diagnostics,
     Event,
+    Message,
     Obstacles,
     PathInfo,
     Priorities,
@@ -34,7 +36,6 @@ from proto import (
     VehicleState,
     decode,
 )
-from proto.keys import vehicle_id_of
 from shoal.errors import ShoalError
 
 
@@ -150,22 +151,22 @@ def load_recording(path: str | Path) -> Recording:
     diags: dict[int, list[Diagnostics]] = defaultdict(list)
     paths: dict[int, list] = defaultdict(list)
     targets: dict[int, list] = defaultdict(list)
-    for topic, log_time, data in raw:
-        try:
-            msg = decode(data)
-        except DecodeError:
-            rec.decode_errors += 1
-            continue
-        if isinstance(msg, VehicleState):
+    def fold(msg: Message, log_time: int) -> None:
+        if isinstance(msg, Clock):  # a tick's Clock holds its measurements
+            for part in (*msg.states, *msg.targets, *msg.detections):
+                fold(part, log_time)
+        elif isinstance(msg, VehicleState):
             states[msg.id].append((msg.t, *msg.pose, *msg.vel))
         elif isinstance(msg, Command):
             cmds[msg.id].append((log_time / 1e9, *msg.u, msg.fallback))
+            if msg.diag is not None:  # and a Command its step's diagnostics
+                diags[msg.id].append(msg.diag)
         elif isinstance(msg, Diagnostics):
             diags[msg.id].append(msg)
         elif isinstance(msg, PathInfo):
             paths[msg.id].append((msg.t, msg.gamma, msg.gamma_dot))
         elif isinstance(msg, TargetState):
-            targets[vehicle_id_of(topic) or msg.id].append((msg.t, *msg.pose))
+            targets[msg.id].append((msg.t, *msg.pose))
         elif isinstance(msg, Obstacles):
             for i, oid in enumerate(msg.ids):
                 rec.obstacles[oid] = np.asarray(msg.corners[4 * i:4 * i + 4], float)
@@ -173,6 +174,14 @@ def load_recording(path: str | Path) -> Recording:
             rec.priorities.append((msg.t, dict(msg.priorities)))
         elif isinstance(msg, Event):
             rec.events.append(msg)
+
+    for _topic, log_time, data in raw:
+        try:
+            msg = decode(data)
+        except DecodeError:
+            rec.decode_errors += 1
+            continue
+        fold(msg, log_time)
     for vid, rows in states.items():
         a = np.array(rows, float)
         rec.states[vid] = States(a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4:6])

@@ -4,8 +4,8 @@ Zenoh's own `transport/auth/usrpwd` authenticates every session at the router ag
 `dictionary_file` of `user:password` lines; Zenoh's `access_control` on the router, generated
 here from the scenario, decides which user may put on which key (default deny):
 
-    world        clock, vehicle/*/state, target/*/state, obstacles, events
-    agent-<id>   vehicle/<id>/cmd, vehicle/<id>/path, vehicle/<id>/diag, events
+    world        clock (the tick's measurements ride on it), events
+    agent-<id>   vehicle/<id>/cmd (with its diagnostics), vehicle/<id>/path, events
     supervisor   supervisor/priorities, events
     bridge, launcher   control, events
     recorder     events
@@ -42,7 +42,7 @@ def fleet_users(vehicle_ids: list[int], bridge: bool) -> list[str]:
 def put_keys(user: str, run: str) -> list[str]:
     root = f"shoal/{run}"
     own = {
-        "world": ["clock", "vehicle/*/state", "target/*/state", "obstacles"],
+        "world": ["clock"],
         "supervisor": ["supervisor/priorities"],
         "bridge": ["control"],
         "launcher": ["control"],
@@ -50,7 +50,7 @@ def put_keys(user: str, run: str) -> list[str]:
     }.get(user)
     if own is None:
         vid = user.removeprefix("agent-")
-        own = [f"vehicle/{vid}/{k}" for k in ("cmd", "path", "diag")]
+        own = [f"vehicle/{vid}/{k}" for k in ("cmd", "path")]
     return [f"{root}/{k}" for k in [*own, "events"]]
 
 

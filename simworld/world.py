@@ -163,29 +163,28 @@ class World:
         return pose.tolist(), self.x[i, 3:5].tolist()
 
     def publish_tick(self, k: int, t: float) -> None:
-        keys = self.node.keys
-        pre = {vid: 0 for vid in self.ids}
-        # targets and detections first: on the same session they reach an agent before its
-        # state for tick k, so what it sees at tick k does not depend on thread timing
-        for j, (tid, period) in enumerate(zip(self.target_ids, self.report_period, strict=True)):
-            if k % max(1, int(round(period / self.dt))) == 0:
-                self.node.publish(keys.target(tid), TargetState(
-                    id=tid, t=t, pose=self.x[self.n + j, :3].tolist(), seq=k))
-                pre = {vid: n + 1 for vid, n in pre.items()}
+        """One Clock for tick k with every vehicle's measured state, the target reports due
+        and each vehicle's detections (one put: the measurements cannot overtake each other)."""
+        targets = [TargetState(id=tid, t=t, pose=self.x[self.n + j, :3].tolist(), seq=k)
+                   for j, (tid, period) in enumerate(zip(self.target_ids, self.report_period,
+                                                         strict=True))
+                   if k % max(1, int(round(period / self.dt))) == 0]
+        detections = []
         if self.obstacles:
             seen = detect_from_scenario(self.obstacles, self.x[:self.n, :3], t, self.sensor_range)
             for vid, det in zip(self.ids, seen, strict=True):
                 if det:
                     corners = [c.tolist() for oid in sorted(det) for c in det[oid]]
-                    self.node.publish(keys.obstacles, Obstacles(t=t, ids=sorted(det),
-                                                                corners=corners, observer=vid))
-                    pre[vid] += 1
-        self.tick_wall = time.monotonic()
+                    detections.append(Obstacles(t=t, ids=sorted(det), corners=corners,
+                                                observer=vid))
+        states = []
         for i, vid in enumerate(self.ids):
             pose, vel = self.measured(i)
-            self.node.publish(keys.state(vid), VehicleState(id=vid, tick=k, t=t, pose=pose,
-                                                            vel=vel, pre=pre[vid]))
-        self.node.publish(keys.clock, Clock(tick=k, t=t, dt=self.dt, paused=self.paused))
+            states.append(VehicleState(id=vid, tick=k, t=t, pose=pose, vel=vel))
+        self.tick_wall = time.monotonic()
+        self.node.publish(self.node.keys.clock, Clock(
+            tick=k, t=t, dt=self.dt, paused=self.paused, states=states, targets=targets,
+            detections=detections))
 
     def apply_commands(self, t: float) -> None:
         hold = self.node.scenario["world"]["failsafe_hold_s"]

@@ -2,7 +2,7 @@
 
 Desired priorities come from the scenario (vehicle `priority`, default its id). With
 `priorities = true` the vector is made consistent with the agents' active-constraint reports
-(Diagnostics.active / active_gamma) by the consistency graph (4.35) and Algorithm 1; it is
+(Command.diag.active / active_gamma) by the consistency graph (4.35) and Algorithm 1; it is
 published at supervisor.rate (sim time) and at once when it changes.
 """
 
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from proto import Diagnostics, Event, Priorities
+from proto import Command, Diagnostics, Event, Priorities
 from shoal.node import Node
 from supervisor.priority import consistency_graph, consistent_priorities
 
@@ -34,7 +34,11 @@ class Supervisor:
         self.changes: list[dict[str, Any]] = []
         self.alive_log: list[dict[str, Any]] = []
 
-    def on_diag(self, key: str, msg: Diagnostics) -> None:
+    def on_cmd(self, key: str, msg: Command) -> None:
+        if msg.diag is not None:
+            self.on_diag(msg.diag)
+
+    def on_diag(self, msg: Diagnostics) -> None:
         if msg.id not in self.reports:
             return
         report = set(msg.active) | set(msg.active_gamma)
@@ -81,7 +85,7 @@ class Supervisor:
 
 def subscribe(node: Node, sup: Supervisor) -> None:
     """Every subscription of the supervisor; the handlers run on the main loop."""
-    node.subscribe(node.keys.diag("*"), Diagnostics, sup.on_diag)
+    node.subscribe(node.keys.cmd("*"), Command, sup.on_cmd)
     node.watch_alive(node.keys.alive_all, sup.on_alive)
 
 

@@ -103,27 +103,27 @@ def write_run(run_dir: Path, duration: float = 6.0, rate: float = 10.0,
         put(keys.events, Event(t=0.0, level="info", source="launcher", text="run started"), 0.0)
         for tick in range(n + 1):
             t = tick / rate
-            put(keys.clock, Clock(tick=tick, t=t, dt=1 / rate), t)
+            states = [VehicleState(id=vid, tick=tick, t=t, pose=pose(vid, t),
+                                   vel=[1.0, 0.1 if vid == 1 else 0.0]) for vid in (1, 2, 3)]
+            targets = [TargetState(id=1, t=t, pose=[20.0 + t, 0.0, 0.0])] \
+                if tick % int(rate) == 0 else []
+            detections = [Obstacles(t=t, ids=[7], corners=[[14, 1], [16, 1], [16, 2], [14, 2]],
+                                    observer=1)] if tick % 2 == 0 else []
+            put(keys.clock, Clock(tick=tick, t=t, dt=1 / rate, states=states, targets=targets,
+                                  detections=detections), t)
             for vid in (1, 2, 3):
-                put(keys.state(vid), VehicleState(id=vid, tick=tick, t=t, pose=pose(vid, t),
-                                                  vel=[1.0, 0.1 if vid == 1 else 0.0]), t)
                 v = min(1.5, 0.5 + 0.4 * t)  # saturates at v_max = 1.5 after 2.5 s
-                put(keys.cmd(vid), Command(id=vid, tick=tick, u=[v, 0.1]), t)
                 diag = {name: math.exp(-0.3 * t) * (vid + i) for i, name in enumerate(values)}
                 if "gamma" in diag:
                     diag["gamma"] = t * (1.0 + 0.05 * vid)
-                put(keys.diag(vid), Diagnostics(id=vid, tick=tick, t=t, values=diag,
-                                                qp_status="solved", qp_solve_us=20.0 + vid),
-                    t)
+                put(keys.cmd(vid), Command(id=vid, tick=tick, u=[v, 0.1], diag=Diagnostics(
+                    id=vid, tick=tick, t=t, values=diag, qp_status="solved",
+                    qp_solve_us=20.0 + vid)), t)
             if tick % int(rate) == 0:
                 for vid in (1, 2, 3):
                     put(keys.path(vid), PathInfo(id=vid, t=t, gamma=t, gamma_dot=1.0,
                                                  pose=pose(vid, t), u=[1.0, 0.0]), t)
-                put(keys.target(1), TargetState(id=1, t=t, pose=[20.0 + t, 0.0, 0.0]), t)
                 put(keys.priorities, Priorities(t=t, priorities={"1": 3, "2": 2, "3": 1}), t)
-            if tick % 2 == 0:
-                put(keys.obstacles, Obstacles(t=t, ids=[7], corners=[[14, 1], [16, 1],
-                                                                     [16, 2], [14, 2]]), t)
         put(keys.events, Event(t=duration, level="warning", source="vehicle/2",
                                text="QP infeasible, fallback"), duration)
         writer.finish()

@@ -16,7 +16,17 @@ import pytest
 from fleet import SCENARIOS, wait_for
 
 from agents import process as agent_process
-from proto import Clock, Command, Diagnostics, Keys, PathInfo, Priorities, VehicleState, encode
+from proto import (
+    Clock,
+    Command,
+    Diagnostics,
+    Event,
+    Keys,
+    PathInfo,
+    Priorities,
+    VehicleState,
+    encode,
+)
 from shoal import recorder as recorder_mod
 from shoal import scenario as scenario_mod
 from shoal.node import Node
@@ -69,14 +79,15 @@ def traffic(keys: Keys) -> list[tuple[str, bytes]]:
     out = []
     for k in range(MESSAGES // 4):
         t = 0.1 * k
-        out += [(keys.state(1), encode(VehicleState(id=1, tick=k, t=t, pose=[0.0, 0.0, 0.0],
-                                                    vel=[0.0, 0.0]))),
+        states = [VehicleState(id=i, tick=k, t=t, pose=[5.0 * i, 0.0, 0.0], vel=[0.0, 0.0])
+                  for i in (1, 2, 3)]
+        out += [(keys.clock, encode(Clock(tick=k, t=t, dt=0.1, states=states))),
                 (keys.path(2), encode(PathInfo(id=2, t=t, gamma=0.0, gamma_dot=1.0,
                                                pose=[5.0, 0.0, 0.0], u=[1.0, 0.0]))),
-                (keys.cmd(1), encode(Command(id=1, tick=k, u=[0.0, 0.0]))),
-                (keys.diag(1), encode(Diagnostics(id=1, tick=k, t=t)))]
+                (keys.cmd(1), encode(Command(id=1, tick=k, u=[0.0, 0.0],
+                                             diag=Diagnostics(id=1, tick=k, t=t)))),
+                (keys.events, encode(Event(t=t, text="x")))]
     out.append((keys.priorities, encode(Priorities(t=0.0, priorities={"1": 1}))))
-    out.append((keys.clock, encode(Clock(tick=0, t=0.0, dt=0.1))))
     return out
 
 

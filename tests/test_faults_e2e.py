@@ -7,7 +7,7 @@ import pytest
 from fleet import run_fleet
 from mcap.reader import make_reader
 
-from proto import VehicleState, decode
+from proto import Clock, decode
 
 pytestmark = pytest.mark.e2e
 
@@ -69,8 +69,9 @@ def test_recording_survives_the_recorder_crash(fault_run):
     assert sorted(p.name for p in (run_dir / "segments").iterdir()) == ["run.1.mcap", "run.mcap"]
     run_id = json.loads((run_dir / "run.json").read_text())["run_id"]
     with open(run_dir / "run.mcap", "rb") as fh:  # finished: make_reader opens it
-        times = [decode(m.data, VehicleState).t for _, _, m in make_reader(fh).iter_messages(
-            topics=[f"shoal/{run_id}/vehicle/1/state"])]
+        times = [c.states[0].t for c in (decode(m.data, Clock) for _, _, m in
+                                          make_reader(fh).iter_messages(
+                                              topics=[f"shoal/{run_id}/clock"])) if c.states]
     assert times[0] == 0.0 and times[-1] == pytest.approx(30.0)
     assert any(t < 18.0 for t in times) and any(t > 20.0 for t in times)
     # what is lost: the crashed writer's last chunk and the restart gap, nothing after

@@ -8,7 +8,7 @@ import pytest
 from fleet import SCENARIOS, fleet_session, run_fleet, run_info, start_fleet, wait_for
 from mcap.reader import make_reader
 
-from proto import Command, DecodeError, VehicleState, decode
+from proto import Clock, Command, DecodeError, decode
 
 pytestmark = pytest.mark.e2e
 
@@ -45,7 +45,8 @@ def test_summary_counts_messages_and_qps(default_run):
     m = s["messages"]
     ticks = 600
     assert m["by_class"]["published"]["cmd"] == 3 * (ticks + 1)
-    assert m["by_class"]["received"]["state"] >= 3 * (ticks + 1)
+    assert m["by_class"]["received"]["clock"] >= 3 * (ticks + 1)  # every agent, every tick
+    assert m["by_class"]["received"]["cmd"] >= 2 * 3 * (ticks + 1)  # world and supervisor
     assert m["malformed_dropped"] == 0
     assert s["qp"] == {"solves": 0, "infeasible": 0, "fallbacks": 0, "p50_us": 0.0,
                        "p99_us": 0.0}
@@ -59,17 +60,21 @@ def test_recording_has_every_vehicle_channel(default_run):
         topics = {c.topic: c for c in summary.channels.values()}
         counts = summary.statistics.channel_message_counts
         schemas = {s.id: s.name for s in summary.schemas.values()}
-        states = [decode(m.data, VehicleState) for _, c, m in
-                  reader.iter_messages(topics=["shoal/" + _run_id(default_run) +
-                                               "/vehicle/1/state"])]
+        clocks = [decode(m.data, Clock) for _, c, m in
+                  reader.iter_messages(topics=["shoal/" + _run_id(default_run) + "/clock"])]
+        cmds = [decode(m.data, Command) for _, c, m in
+                reader.iter_messages(topics=["shoal/" + _run_id(default_run) +
+                                             "/vehicle/1/cmd"])]
+    states = [st for c in clocks for st in c.states if st.id == 1]
     run = _run_id(default_run)
     for vid in (1, 2, 3):
-        for kind in ("state", "cmd", "diag", "path"):
+        for kind in ("cmd", "path"):
             key = f"shoal/{run}/vehicle/{vid}/{kind}"
             assert key in topics and counts[topics[key].id] > 0, key
         pose = topics[f"/vehicle/{vid}/pose"]
         assert schemas[pose.schema_id] == "foxglove.PoseInFrame"
     assert len(states) == 601 and states[-1].t == pytest.approx(60.0)
+    assert all(c.diag is not None and c.diag.tick == c.tick for c in cmds)  # diagnostics ride along
     assert (default_run.run_dir / "scenario.toml").exists()
 
 
@@ -100,7 +105,7 @@ def test_garbage_on_cmd_and_path_keys_is_dropped_and_counted(tmp_path):
 
     s = json.loads((out / "summary.json").read_text())
     dropped = s["messages"]["by_class"]["malformed_dropped"]
-    assert dropped["cmd"] == 40  # the world subscribes to commands
+    assert dropped["cmd"] == 2 * 40  # the world and the supervisor subscribe to commands
     assert dropped["path"] == 3 * 40  # every agent hears vehicle 2's path key
     assert s["messages"]["malformed_dropped"] == dropped["cmd"] + dropped["path"]
     assert all(v["path_error_steady_mean"] < 0.2 for v in s["vehicles"])

@@ -7,7 +7,7 @@ from proto import DecodeError, Keys, decode
 from shoal.fuzz import FAMILIES, bad_payloads, fleet_targets
 
 
-@pytest.mark.parametrize("target", fleet_targets(Keys("r"), [1, 2], [7]), ids=lambda t: t.key)
+@pytest.mark.parametrize("target", fleet_targets(Keys("r"), [1, 2]), ids=lambda t: t.key)
 def test_every_fuzzed_payload_is_rejected_by_decode(target):
     gen = bad_payloads(target.kind, np.random.default_rng(3), target.ident)
     seen = set()
@@ -20,9 +20,8 @@ def test_every_fuzzed_payload_is_rejected_by_decode(target):
 
 
 def test_fleet_targets_cover_every_subscribed_key():
-    keys = {t.key: t.receivers for t in fleet_targets(Keys("r"), [1, 2, 3], [9])}
-    assert keys["shoal/r/vehicle/2/cmd"] == 1  # the world
+    keys = {t.key: t.receivers for t in fleet_targets(Keys("r"), [1, 2, 3])}
+    assert keys["shoal/r/vehicle/2/cmd"] == 2  # the world and the supervisor
     assert keys["shoal/r/vehicle/2/path"] == 3  # every agent
-    assert keys["shoal/r/target/9/state"] == 3
-    assert keys["shoal/r/vehicle/3/diag"] == 1  # the supervisor
-    assert len(keys) == 4 + 4 * 3 + 1
+    assert keys["shoal/r/clock"] == 3  # every agent: the tick's states, targets, detections
+    assert len(keys) == 3 + 2 * 3

@@ -7,7 +7,7 @@ import time
 import pytest
 
 import shoal.mavlink  # noqa: F401  (MAVLink 2 before pymavlink)
-from proto import FleetControl, Keys, VehicleState, decode, encode
+from proto import Clock, FleetControl, Keys, VehicleState, decode, encode
 from shoal.mavlink.bridge import MavlinkBridge
 from shoal.mavlink.geo import DEFAULT_ORIGIN, local_from_geodetic
 from shoal.mavlink.systems import systems_from_scenario
@@ -47,10 +47,9 @@ def recv_until(gcs, pred, timeout=3.0, between=None):
 def test_each_vehicle_is_its_own_system_with_position(rig):
     bus, bridge, gcs = rig
     keys = Keys("r1")
-    bus.publish(keys.state(1), encode(VehicleState(id=1, tick=3, t=0.3, pose=[10.0, 20.0, 0.0],
-                                                   vel=[1.0, 0.0])))
-    bus.publish(keys.state(2), encode(VehicleState(id=2, tick=3, t=0.3,
-                                                   pose=[-30.0, 5.0, 1.0], vel=[0.0, 0.0])))
+    bus.publish(keys.clock, encode(Clock(tick=3, t=0.3, dt=0.1, states=[
+        VehicleState(id=1, tick=3, t=0.3, pose=[10.0, 20.0, 0.0], vel=[1.0, 0.0]),
+        VehicleState(id=2, tick=3, t=0.3, pose=[-30.0, 5.0, 1.0], vel=[0.0, 0.0])])))
     bridge.send_heartbeats()
     bridge.send_telemetry()
     beats, pos = {}, {}

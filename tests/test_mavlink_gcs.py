@@ -21,7 +21,7 @@ import pytest
 from mavproxy import INSTALL, MAVPROXY, start_mavproxy
 
 import shoal.mavlink  # noqa: F401  (MAVLink 2 before pymavlink)
-from proto import FleetControl, Keys, TargetState, VehicleState, decode, encode
+from proto import Clock, FleetControl, Keys, TargetState, VehicleState, decode, encode
 from shoal.mavlink.geo import DEFAULT_ORIGIN, local_from_geodetic
 from shoal.transport import ZenohBus, ZenohOptions, free_port
 
@@ -91,11 +91,11 @@ def test_mavproxy_sees_every_vehicle_and_pauses_the_fleet(tmp_path):
         tick = 0
         while not stop.is_set():
             t = tick * 0.1
-            for vid in (1, 2, 3):
-                bus.publish(keys.state(vid), encode(VehicleState(
-                    id=vid, tick=tick, t=t, pose=pose(vid, t), vel=[0.5, 0.0])))
-            if tick % 10 == 0:
-                bus.publish(keys.target(1), encode(TargetState(id=1, t=t, pose=pose(0, t))))
+            states = [VehicleState(id=vid, tick=tick, t=t, pose=pose(vid, t), vel=[0.5, 0.0])
+                      for vid in (1, 2, 3)]
+            targets = [TargetState(id=1, t=t, pose=pose(0, t))] if tick % 10 == 0 else []
+            bus.publish(keys.clock, encode(Clock(tick=tick, t=t, dt=0.1, states=states,
+                                                 targets=targets)))
             tick += 1
             stop.wait(0.05)
 

@@ -85,8 +85,15 @@ def python_counts(mcap: Path) -> dict[str, int]:
     return counts
 
 
+def _small(path: Path) -> bool:
+    """The large-fleet scale scenarios write the same channels, per vehicle; their own test is
+    tests/test_scale_e2e.py."""
+    return len(load(path, features=False)["vehicles"]) <= 10
+
+
 @pytest.mark.e2e
-@pytest.mark.parametrize("scenario", sorted(p.stem for p in SCENARIOS.glob("*.toml")))
+@pytest.mark.parametrize("scenario", sorted(p.stem for p in SCENARIOS.glob("*.toml")
+                                            if _small(p)))
 def test_real_recording_of_every_scenario_opens_in_the_node_reader(tmp_path, node_reader,
                                                                    scenario):
     run = run_fleet(tmp_path / "run", str(SCENARIOS / f"{scenario}.toml"), "--duration",
@@ -105,8 +112,8 @@ def test_real_recording_of_every_scenario_opens_in_the_node_reader(tmp_path, nod
         assert channels[f"/vehicle/{vid}/pose"]["count"] > 0
     for t in sc["targets"]:
         assert schema_of[f"/scene/target/{t.get('id', 1)}"] == "foxglove.SceneUpdate"
-    run_id = json.loads((run.run_dir / "run.json").read_text())["run_id"]
-    if f"shoal/{run_id}/obstacles" in channels:  # obstacles detected: drawn in the scene
+    if "/scene/obstacles" in channels:  # obstacles detected: drawn in the scene
         assert schema_of["/scene/obstacles"] == "foxglove.SceneUpdate"
+    run_id = json.loads((run.run_dir / "run.json").read_text())["run_id"]
     if f"shoal/{run_id}/events" in channels:  # events exist: they are Foxglove logs too
         assert schema_of["/events"] == "foxglove.Log"

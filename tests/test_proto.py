@@ -25,8 +25,15 @@ from proto.keys import Keys, key_class, vehicle_id_of
 
 MESSAGES = [
     Clock(tick=3, t=0.3, dt=0.1),
+    Clock(tick=3, t=0.3, dt=0.1, states=[VehicleState(id=1, tick=3, t=0.3, pose=[1.0, 2.0, 0.5],
+                                                      vel=[1.0, 0.1])],
+          targets=[TargetState(id=4, t=0.3, pose=[6.0, 0.0, 1.0], seq=3)],
+          detections=[Obstacles(t=0.3, ids=[7], corners=[[0, 0], [1, 0], [1, 1], [0, 1]],
+                                observer=1)]),
     VehicleState(id=1, tick=3, t=0.3, pose=[1.0, 2.0, 0.5], vel=[1.0, 0.1]),
     Command(id=2, tick=3, u=[0.5, -0.2]),
+    Command(id=2, tick=3, u=[0.5, -0.2], diag=Diagnostics(id=2, tick=3, t=0.3,
+                                                          values={"mu": 0.5})),
     PathInfo(id=3, t=1.0, gamma=4.0, gamma_dot=1.0, pose=[0.0, 0.0, 0.0], u=[1.0, 0.0],
              seq=1, extra={"xd": 1.0}),
     Diagnostics(id=1, tick=3, t=0.3, values={"path_error": 0.1}, qp_status="solved",
@@ -67,6 +74,19 @@ def test_kind_must_match_what_the_key_carries():
         decode(encode(MESSAGES[1]), Command)
 
 
+def test_a_bad_measurement_inside_the_clock_rejects_the_clock():
+    bad = Clock(tick=1, t=0.1, dt=0.1, states=[VehicleState(id=1, tick=1, t=0.1,
+                                                           pose=[0.0, 0.0, 0.0], vel=[0.0, 0.0])])
+    raw = msgpack.unpackb(encode(bad))
+    raw["states"][0]["pose"] = [0.0, float("nan"), 0.0]
+    with pytest.raises(DecodeError):
+        decode(msgpack.packb(raw), Clock)
+    raw["states"][0]["pose"] = [0.0, 0.0, 0.0]
+    raw["detections"] = [{"v": 1, "k": "obstacles", "t": 0.1, "ids": [1], "corners": [[0, 0]]}]
+    with pytest.raises(DecodeError, match="4 corner rows"):
+        decode(msgpack.packb(raw), Clock)
+
+
 def test_obstacle_corners_must_come_in_fours():
     bad = msgpack.packb({"v": SCHEMA_VERSION, "k": "obstacles", "t": 0.0, "ids": [1, 2],
                          "corners": [[0, 0], [1, 0], [1, 1], [0, 1]]})
@@ -76,9 +96,8 @@ def test_obstacle_corners_must_come_in_fours():
 
 def test_key_space_and_classes():
     k = Keys("r1")
-    assert k.state(3) == "shoal/r1/vehicle/3/state"
+    assert k.cmd(3) == "shoal/r1/vehicle/3/cmd"
     assert key_class(k.cmd(2)) == "cmd"
-    assert key_class(k.target(1)) == "target"
     assert key_class(k.priorities) == "priorities"
     assert key_class(k.clock) == "clock"
     assert vehicle_id_of(k.path(12)) == 12

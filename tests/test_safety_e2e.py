@@ -91,8 +91,8 @@ def test_an_infeasible_qp_falls_back_and_is_reported(tmp_path_factory):
     assert np.isfinite(a["u"]).all()
     assert s["safety"]["violations"] == 1  # the world saw it start inside
     with open(run.run_dir / "run.mcap", "rb") as fh:  # the report as a recording viewer sees it
-        diags = [decode(m.data) for _, ch, m in make_reader(fh).iter_messages()
-                 if ch.topic.endswith("/vehicle/1/diag") and ch.message_encoding == "msgpack"]
+        diags = [decode(m.data).diag for _, ch, m in make_reader(fh).iter_messages()
+                 if ch.topic.endswith("/vehicle/1/cmd") and ch.message_encoding == "msgpack"]
     assert diags and all(d.qp_status == "fallback" for d in diags)
 
 

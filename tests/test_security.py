@@ -15,13 +15,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_each_user_may_put_only_on_its_own_keys():
     assert put_keys("agent-2", "r") == ["shoal/r/vehicle/2/cmd", "shoal/r/vehicle/2/path",
-                                        "shoal/r/vehicle/2/diag", "shoal/r/events"]
-    assert "shoal/r/vehicle/*/state" in put_keys("world", "r")
+                                        "shoal/r/events"]
+    assert "shoal/r/clock" in put_keys("world", "r")
     assert put_keys("supervisor", "r") == ["shoal/r/supervisor/priorities", "shoal/r/events"]
     acl = acl_config("r", fleet_users([1, 2], bridge=False))
     assert acl["default_permission"] == "deny"
     ingress_put = [r for r in acl["rules"] if r["flows"] == ["ingress"]]
-    assert all("shoal/r/vehicle/*/state" not in r["key_exprs"] for r in ingress_put
+    assert all("shoal/r/clock" not in r["key_exprs"] for r in ingress_put
                if r["id"] != "put-world")
 
 

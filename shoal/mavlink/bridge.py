@@ -18,7 +18,7 @@ from typing import Any
 
 from pymavlink import mavutil
 
-from proto import DecodeError, Event, FleetControl, Keys, decode, encode
+from proto import Clock, DecodeError, Event, FleetControl, Keys, decode, encode
 from proto.keys import vehicle_id_of
 from shoal.mavlink.commands import command_ack, command_result
 from shoal.mavlink.geo import Origin
@@ -67,9 +67,9 @@ class MavlinkBridge:
         def handing_over(handler: Callable[[str, Any], None]) -> Callable[[str, Any], None]:
             return lambda key, value: self._inbox.put((handler, key, value))
 
-        for kind in ("state", "diag", "path", "cmd"):
+        for kind in ("path", "cmd"):
             self.bus.subscribe(f"{root}/vehicle/*/{kind}", handing_over(self._on_vehicle))
-        self.bus.subscribe(f"{root}/target/*/state", handing_over(self._on_target))
+        self.bus.subscribe(self.keys.clock, handing_over(self._on_clock))
         self.bus.subscribe(self.keys.control, handing_over(self._on_control))
         self.bus.watch_alive(self.keys.alive("agent", "*"), handing_over(self._on_alive))
         self.bus.token(self.keys.alive("bridge", "mavlink"))
@@ -96,8 +96,21 @@ class MavlinkBridge:
     def _on_vehicle(self, key: str, payload: bytes) -> None:
         self._fold(self._vehicle.get(vehicle_id_of(key) or -1), payload)
 
-    def _on_target(self, key: str, payload: bytes) -> None:
-        self._fold(self._target.get(vehicle_id_of(key) or -1), payload)
+    def _on_clock(self, key: str, payload: bytes) -> None:
+        """The world's tick: every vehicle's state and the target reports."""
+        try:
+            msg = decode(payload, Clock)
+        except DecodeError:
+            return
+        now = self.clock()
+        for state in msg.states:
+            sysid = self._vehicle.get(state.id)
+            if sysid is not None:
+                update(self.tracks[sysid], state, now)
+        for target in msg.targets:
+            sysid = self._target.get(target.id)
+            if sysid is not None:
+                update(self.tracks[sysid], target, now)
 
     def _on_control(self, key: str, payload: bytes) -> None:
         try:

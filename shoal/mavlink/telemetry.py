@@ -69,6 +69,8 @@ def update(track: Track, msg: Message, now: float) -> None:
         track.gamma = msg.gamma
     elif isinstance(msg, Command):
         track.fallback = msg.fallback
+        if msg.diag is not None:
+            update(track, msg.diag, now)
 
 
 def system_status(system: System, track: Track, now: float, paused: bool) -> int:
