@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from fleet import SCENARIOS, run_fleet
 
 SECONDS = 5.0  # sim s: 50 ticks at 10 Hz, 5 consensus rounds
