@@ -22,7 +22,7 @@ def main() -> int:
     from fleet import run_info, start_fleet, stop_fleet, wait_for
 
     from proto import Keys
-    from shoal.fuzz import clock_ticks, fleet_targets, fuzz
+    from shoal.fuzz import clock_ticks, fleet_targets, fuzz, path_listeners
     from shoal.scenario import load
     from shoal.transport import ZenohBus, ZenohOptions
 
@@ -40,7 +40,7 @@ def main() -> int:
             info = run_info(out)
             sc = load(ROOT / "scenarios" / "default.toml")
             keys = Keys(info["run_id"])
-            targets = fleet_targets(keys, [v["id"] for v in sc["vehicles"]])
+            targets = fleet_targets(keys, [v["id"] for v in sc["vehicles"]], path_listeners(sc))
             bus = ZenohBus(ZenohOptions(connect=[info["endpoint"]]))
             ticks: list[int] = []
             bus.subscribe(keys.clock, clock_ticks(ticks))

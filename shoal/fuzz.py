@@ -126,14 +126,26 @@ class Target:
     ident: int = 1
 
 
-def fleet_targets(keys: Keys, vehicle_ids: list[int]) -> list[Target]:
-    """Every key the world, agents and supervisor subscribe to (docs/protocol.md)."""
+def fleet_targets(keys: Keys, vehicle_ids: list[int],
+                  path_listeners: int | None = None) -> list[Target]:
+    """Every key the world, agents and supervisor subscribe to (docs/protocol.md);
+    path_listeners: the agents whose controller hears every PathInfo (default all)."""
     n = len(vehicle_ids)
+    listeners = n if path_listeners is None else path_listeners
     out = [Target(keys.clock, Clock, n), Target(keys.control, FleetControl, 1),
            Target(keys.priorities, Priorities, n)]
     for v in vehicle_ids:  # a Command is decoded by the world and the supervisor
-        out += [Target(keys.cmd(v), Command, 2, v), Target(keys.path(v), PathInfo, n, v)]
+        out += [Target(keys.cmd(v), Command, 2, v),
+                Target(keys.path(v), PathInfo, listeners, v)]
     return out
+
+
+def path_listeners(scenario: dict[str, Any]) -> int:
+    """The agents that subscribe to every vehicle's PathInfo (controller path_sources None)."""
+    from agents.controllers import make_controller
+
+    return sum(getattr(make_controller(v, scenario, f"vehicles[{i}]"), "path_sources", None)
+               is None for i, v in enumerate(scenario["vehicles"]))
 
 
 def fuzz(publish: Callable[[str, bytes], None], targets: list[Target], per_key: int,

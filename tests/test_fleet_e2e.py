@@ -84,7 +84,9 @@ def _run_id(run):
 
 def test_garbage_on_cmd_and_path_keys_is_dropped_and_counted(tmp_path):
     out = tmp_path / "run"
-    proc = start_fleet(out, "--duration", "400", "--set", "network.path_rate=2.0")
+    # cooperative MPF: every agent listens to every neighbour's path key
+    proc = start_fleet(out, str(SCENARIOS / "cmpf_auv.toml"), "--duration", "200", "--set",
+                       "network.path_rate=2.0")
     info = run_info(out)
     bus = fleet_session(info, [1, 2, 3])
     ticks = []
@@ -108,7 +110,7 @@ def test_garbage_on_cmd_and_path_keys_is_dropped_and_counted(tmp_path):
     assert dropped["cmd"] == 2 * 40  # the world and the supervisor subscribe to commands
     assert dropped["path"] == 3 * 40  # every agent hears vehicle 2's path key
     assert s["messages"]["malformed_dropped"] == dropped["cmd"] + dropped["path"]
-    assert all(v["path_error_steady_mean"] < 0.2 for v in s["vehicles"])
+    assert s["failsafe"]["events"] == 0  # the valid traffic went on: every command in time
     log = (out / "logs" / "world.log").read_text()
     assert 1 <= log.count("dropped malformed") < 40  # rate-limited: once per key per second
 

@@ -6,7 +6,7 @@ import pytest
 from fleet import SCENARIOS, fleet_session, run_info, start_fleet, stop_fleet, wait_for
 
 from proto import Keys
-from shoal.fuzz import clock_ticks, fleet_targets, fuzz
+from shoal.fuzz import clock_ticks, fleet_targets, fuzz, path_listeners
 from shoal.scenario import load
 
 pytestmark = pytest.mark.e2e
@@ -21,7 +21,7 @@ def test_live_fuzzing_of_every_key_is_counted_and_harmless(tmp_path):
         info = run_info(out)
         sc = load(SCENARIOS / "default.toml")
         keys = Keys(info["run_id"])
-        targets = fleet_targets(keys, [v["id"] for v in sc["vehicles"]])
+        targets = fleet_targets(keys, [v["id"] for v in sc["vehicles"]], path_listeners(sc))
         bus = fleet_session(info, [v["id"] for v in sc["vehicles"]])
         ticks: list[int] = []
         bus.subscribe(keys.clock, clock_ticks(ticks))

@@ -69,6 +69,9 @@ def _problem(vehicle: dict[str, Any], key: str, p: dict[str, Any]) -> QuadraticP
 
 
 class _Base:
+    # whose PathInfo this controller uses: nobody's (the vehicle process subscribes to none)
+    path_sources: frozenset[int] | None = frozenset()
+
     def __init__(self, vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> None:
         p = controller_params(vehicle, scenario)
         self.problem = _problem(vehicle, key, p)

@@ -14,6 +14,9 @@ from shoal.geometry.paths import path_from_table
 
 
 class PathFollowing:
+    # whose PathInfo this controller uses: nobody's (the vehicle process subscribes to none)
+    path_sources: frozenset[int] | None = frozenset()
+
     def __init__(self, vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> None:
         p = controller_params(vehicle, scenario)
         pk = f"{key}.params"

@@ -40,6 +40,9 @@ def read_goals(vehicle: dict[str, Any], key: str) -> list[np.ndarray]:
 
 
 class SafetyFilter:
+    # whose PathInfo this controller uses: nobody's (the vehicle process subscribes to none)
+    path_sources: frozenset[int] | None = frozenset()
+
     def __init__(self, vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> None:
         p = controller_params(vehicle, scenario)
         pk = f"{key}.params"
