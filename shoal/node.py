@@ -13,6 +13,7 @@ import argparse
 import heapq
 import itertools
 import json
+import math
 import os
 import queue
 import signal
@@ -112,6 +113,7 @@ class Node:
         self._timers: list[tuple[float, int, Callable[[], None]]] = []
         self._timer_seq = itertools.count()
         self.wait_timeouts: dict[str, int] = defaultdict(int)  # bounded waits that timed out
+        self.received_at = 0.0  # monotonic wall time the message being handled arrived
         self.bus = ZenohBus(options_from_args(args), block=must_not_drop)
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, lambda *_: self.stop.set())
@@ -132,18 +134,20 @@ class Node:
     def subscribe(self, key_expr: str, expected: type[Message] | None,
                   handler: Callable[[str, Any], None]) -> None:
         """handler(key, msg) on the main loop for each valid message on key_expr."""
-        put = self.inbox.put
-        self.bus.subscribe(key_expr, lambda key, payload: put((handler, expected, key, payload)))
+        put, now = self.inbox.put, time.monotonic
+        self.bus.subscribe(key_expr, lambda key, payload: put((handler, expected, key, payload,
+                                                              now())))
 
     def subscribe_raw(self, key_expr: str, handler: Callable[[str, bytes], None]) -> None:
         """handler(key, payload) on the main loop, undecoded (the recorder)."""
-        put = self.inbox.put
-        self.bus.subscribe(key_expr, lambda key, payload: put((handler, RAW, key, payload)))
+        put, now = self.inbox.put, time.monotonic
+        self.bus.subscribe(key_expr, lambda key, payload: put((handler, RAW, key, payload,
+                                                              now())))
 
     def watch_alive(self, key_expr: str, handler: Callable[[str, bool], None]) -> None:
         """handler(key, alive) on the main loop for liveliness tokens under key_expr."""
-        put = self.inbox.put
-        self.bus.watch_alive(key_expr, lambda key, up: put((handler, ALIVE, key, up)))
+        put, now = self.inbox.put, time.monotonic
+        self.bus.watch_alive(key_expr, lambda key, up: put((handler, ALIVE, key, up, now())))
 
     def call_later(self, delay_s: float, fn: Callable[[], None]) -> None:
         """Run fn on the main loop after delay_s wall seconds."""
@@ -178,9 +182,9 @@ class Node:
         """Dispatch until the stop flag is set."""
         self.run_until(lambda: False)
 
-    def drain(self, quiet_s: float, cap_s: float) -> int:
-        """After the stop: dispatch what is queued and what still arrives, until nothing came
-        for quiet_s (at most cap_s in all). Returns the items dispatched."""
+    def drain(self, quiet_s: float = 0.0, cap_s: float = math.inf) -> int:
+        """Dispatch what is queued and what still arrives, until nothing came for quiet_s
+        (at most cap_s in all); quiet_s = 0: only what is queued. Returns the count."""
         deadline = time.monotonic() + cap_s
         count = 0
         while (left := deadline - time.monotonic()) > 0:
@@ -193,8 +197,8 @@ class Node:
                 count += 1
         return count
 
-    def _dispatch(self, item: tuple[Any, Any, str, Any]) -> None:
-        handler, expected, key, payload = item
+    def _dispatch(self, item: tuple[Any, Any, str, Any, float]) -> None:
+        handler, expected, key, payload, self.received_at = item
         if expected is ALIVE or expected is RAW:
             handler(key, payload)
             return

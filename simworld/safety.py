@@ -126,6 +126,8 @@ class SafetyMonitor:
                                                                  axis=1)], axis=1)
                                      for h in hulls]) if hulls else np.zeros((0, 1, 2))
         self.hull_start = np.cumsum([0] + [len(h) for h in hulls[:-1]])
+        self.hull_stop = np.cumsum([len(h) for h in hulls])
+        self.box_lo, self.box_hi = self.hulls.min(axis=1), self.hulls.max(axis=1)  # (spans, 2)
         self.broad_phase = broad_phase
         self.exact_calls = 0  # pairs (and vehicle-lane pairs) that passed the broad phase
         self.skipped = 0
@@ -137,6 +139,26 @@ class SafetyMonitor:
         self.barrier_min: dict[str, float | None] = {"vehicle": None, "obstacle": None,
                                                      "lane": None}
         self._overlapping: set[tuple[str, int, int]] = set()
+        # the last exact clearance of each pair and where its ellipses were then: moving by
+        # |dc| + a_max |dpsi| moves every point of an ellipse by at most that much, so the
+        # clearance now is >= the last one minus the motions since (a Lipschitz bound)
+        self._last: dict[tuple[str, int, int], tuple[float, list[Ellipse]]] = {}
+
+    def _moved_bound(self, key: tuple[str, int, int], now: list[Ellipse]) -> float:
+        last = self._last.get(key)
+        if last is None:
+            return -np.inf
+        c, then = last
+        move = 0.0
+        for e0, e1 in zip(then, now, strict=True):
+            turn = abs((e1.angle - e0.angle + np.pi) % (2 * np.pi) - np.pi)
+            move += float(np.hypot(*(e1.center - e0.center))) + float(max(e1.axes)) * turn
+        return c - move
+
+    def _exact_clearance(self, key: tuple[str, int, int], ellipses: list[Ellipse],
+                         value: float) -> float:
+        self._last[key] = (value, ellipses)
+        return value
 
     def obstacle_ellipses(self, obstacle_poses: np.ndarray | None) -> list[Ellipse]:
         if not self.obstacles:
@@ -188,17 +210,45 @@ class SafetyMonitor:
             curve, e = self.lanes[self.lane_ids[lid]], body[v]
             h = lane_barrier(curve, np.r_[e.center, e.angle], e.axes).h
             self._update("barrier_min", "lane", h)
+            key = ("lane", self.ids[v], self.lane_ids[lid])
             if h < 0:
-                now.add(("lane", self.ids[v], self.lane_ids[lid]))
+                now.add(key)
                 self._update("min_clearance", "lane", 0.0)
-            elif self._needs("lane", float(clearance_from_h(np.float64(h), min(e.axes)))):
-                self._update("min_clearance", "lane", curve_clearance(curve, e))
+            elif self._needs("lane", max(float(clearance_from_h(np.float64(h), min(e.axes))),
+                                         self._moved_bound(key, [e]))):
+                self._update("min_clearance", "lane",
+                             self._exact_clearance(key, [e], curve_clearance(curve, e)))
 
     def lane_bounds(self, centers: np.ndarray, L: np.ndarray) -> np.ndarray:
-        """(vehicles, lanes) lower bounds of hs_ik (4.19): every refined lane span's hull in
-        every vehicle's scaled frame, |L (x - c)| >= the distance to the hull's box."""
-        q = np.einsum("nij,nskj->nski", L, self.hulls[None] - centers[:, None, None])
-        return h_from_radius(np.minimum.reduceat(_box_radius(q), self.hull_start, axis=1))
+        """(vehicles, lanes) lower bounds of hs_ik (4.19): min over the refined lane spans of
+        the larger of two radius bounds of |L (x - c)| on the span, (a) its world-frame box's
+        distance from the centre over the major semi-axis (|L v| >= |v| / a_max) and (b) the
+        distance to the box of its hull in the vehicle's scaled frame. (a) is cheap; (b) is
+        computed only where (a) is below the best (a, b) pair found so far, which gives the
+        same minimum as (b) on every span (the spans left out cannot be below it)."""
+        n = len(centers)
+        gap = np.maximum(np.maximum(self.box_lo[None] - centers[:, None],
+                                    centers[:, None] - self.box_hi[None]), 0.0)
+        world = np.hypot(gap[..., 0], gap[..., 1]) / self.axes.max(axis=1)[:, None]  # (n, S)
+        radius = np.empty((n, len(self.lane_ids)))
+        rows = np.arange(n)
+        for lane, (a, b) in enumerate(zip(self.hull_start, self.hull_stop, strict=True)):
+            w = world[:, a:b]
+            first = np.argmin(w, axis=1)
+            best = np.maximum(w[rows, first], self._scaled_radius(L, centers, rows, a + first))
+            v, sp = np.nonzero(w < best[:, None])
+            if len(v):
+                r = np.maximum(w[v, sp], self._scaled_radius(L, centers, v, a + sp))
+                np.minimum.at(best, v, r)
+            radius[:, lane] = best
+        return h_from_radius(radius)
+
+    def _scaled_radius(self, L: np.ndarray, centers: np.ndarray, v: np.ndarray,
+                       spans: np.ndarray) -> np.ndarray:
+        """Distance from the origin to the box of span spans[i]'s hull in vehicle v[i]'s
+        scaled frame, per i."""
+        q = np.einsum("nij,nkj->nki", L[v], self.hulls[spans] - centers[v, None])
+        return _box_radius(q)
 
     def _candidates(self, kind: str, hb: np.ndarray, cb: np.ndarray,
                     apart: np.ndarray) -> Iterator[int]:
@@ -236,9 +286,11 @@ class SafetyMonitor:
             self._update("min_clearance", kind, min(clearance(e1, e2), 0.0))
             return
         bound = max(float(clearance_from_h(np.float64(h12), min(e1.axes))),
-                    float(clearance_from_h(np.float64(h21), min(e2.axes))))
+                    float(clearance_from_h(np.float64(h21), min(e2.axes))),
+                    self._moved_bound((kind, a, b), [e1, e2]))
         if self._needs(kind, bound):
-            self._update("min_clearance", kind, clearance(e1, e2))
+            self._update("min_clearance", kind,
+                         self._exact_clearance((kind, a, b), [e1, e2], clearance(e1, e2)))
 
     def _needs(self, kind: str, bound: float) -> bool:
         """The exact clearance is computed unless its lower bound is >= the current minimum

@@ -89,6 +89,7 @@ class World:
         self.tick = -1
         self.cmds: dict[int, Command] = {}
         self.tick_wall = 0.0  # wall time state `tick` went out
+        self.tick_deadline = float("inf")  # realtime: wall time by which its commands count
         self.deadline = DeadlineStats(self.ids, self.ticks, self.dt)
         self.paused = False
         self.log = SeriesLog()
@@ -104,11 +105,12 @@ class World:
         if i is None:
             return
         self.unresponsive.discard(msg.id)  # it answers again: wait for it again
-        if msg.tick != self.tick:
+        arrived = self.node.received_at  # on the Zenoh thread, not when handled here
+        if msg.tick != self.tick or arrived > self.tick_deadline:
             self.late_commands += 1
             return
         self.cmds[msg.id] = msg
-        self.deadline.answered(msg.tick, i, time.monotonic() - self.tick_wall)
+        self.deadline.answered(msg.tick, i, arrived - self.tick_wall)
 
     def on_alive(self, key: str, up: bool) -> None:
         role_id = "/".join(key.split("/")[-2:])
@@ -251,8 +253,11 @@ class World:
             self.publish_tick(k, t)
             if k == self.ticks and realtime:
                 break
-            if realtime:  # take commands until the tick's wall time, then the latest ones
-                run_until(lambda: False, max(0.0, wall0 + (k + 1) * self.dt - time.monotonic()))
+            if realtime:  # take the commands that arrive by the tick's wall deadline, also
+                # those still queued when the world itself is behind (they were in time)
+                self.tick_deadline = wall0 + (k + 1) * self.dt
+                run_until(lambda: False, max(0.0, self.tick_deadline - time.monotonic()))
+                self.node.drain()
             elif not run_until(self._all_in, timeout) and not stop.is_set():
                 self.timeouts += 1
                 self.node.wait_timeouts["commands"] += 1
