@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import socket
 import threading
 from collections.abc import Callable
@@ -18,6 +19,14 @@ from typing import Any, Protocol
 import zenoh
 
 Callback = Callable[[str, bytes], None]
+
+# One worker thread per Zenoh runtime pool (rx, tx, net, acc, app) instead of one per core: on
+# 2 cores with a dozen fleet processes, fewer threads mean fewer wake-ups handed between them
+# (measured: about 20 % less receive CPU per message, +8 % lockstep speed of the default
+# scenario; docs/operations.md). Read by zenoh at its first session; the environment overrides.
+os.environ.setdefault("ZENOH_RUNTIME", "(rx: (worker_threads: 1), tx: (worker_threads: 1), "
+                      "net: (worker_threads: 1), acc: (worker_threads: 1), "
+                      "app: (worker_threads: 1))")
 
 
 @dataclass
