@@ -1,9 +1,10 @@
 """The world process: integrates the true state of the fleet, owns the clock.
 
-Lockstep (default): publish every vehicle's measured state for tick k and the clock, wait until
-every live agent has published its Command for tick k (at most run.lockstep_timeout wall
-seconds), apply the failsafe to the silent ones, integrate one control period with RK4 at the
-physics rate, repeat. Realtime: step with the wall clock on the latest commands.
+Lockstep (default): publish the Clock of tick k (every vehicle's measured state, the target
+reports due, the detections), wait until every live agent has published its Command for tick k
+(at most run.lockstep_timeout wall seconds), apply the failsafe to the silent ones, integrate
+one control period with RK4 at the physics rate, repeat. Realtime: publish tick k at wall time
+k dt, take the Commands that arrive by (k + 1) dt, hold the older one of a vehicle that missed.
 
 Failsafe for a vehicle whose commands stop: hold its last command for world.failsafe_hold_s of
 sim time, then command zero (stop). Every failsafe start is reported as an Event.
