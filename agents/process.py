@@ -72,6 +72,7 @@ class Agent:
         self.pose = np.array(self.vehicle["start"], float)
         self.state: VehicleState | None = None  # the pending tick, not yet answered
         self.recorder_up = False
+        self.tokens_seen: set[int] = set()  # agents whose liveliness token reached this one
         self.path_heard: dict[int, float] = {}  # neighbour id -> send time of its latest PathInfo
         # the world starts tick 0 only once every agent is up, so a first incarnation knows
         # them all alive (its own token view may lag the world's); a restarted agent learns
@@ -129,6 +130,16 @@ class Agent:
     def on_agent_alive(self, key: str, up: bool) -> None:
         vid = int(key.rsplit("/", 1)[1])
         (self.live_agents.add if up else self.live_agents.discard)(vid)
+        if up:
+            self.tokens_seen.add(vid)
+
+    def peers_reachable(self) -> bool:
+        """Every vehicle whose PathInfo this controller uses has been heard alive, i.e. the
+        links to them exist, so their first PathInfo cannot be lost to a mesh still forming
+        (the world starts on its own view of the tokens)."""
+        ids = {v["id"] for v in self.node.scenario["vehicles"]} - {self.vid}
+        sources = ids if self.path_sources is None else set(self.path_sources) & ids
+        return sources <= self.tokens_seen
 
     def _neighbour_paths_ready(self, t: float) -> bool:
         """Lockstep: if the previous tick was a PathInfo tick, every live neighbour's PathInfo
@@ -362,7 +373,10 @@ def main(node: Node, vid: int) -> int:
     subscribe(node, agent)
     if not node.run_until(lambda: agent.recorder_up, PEERS_WAIT_S) and not node.stop.is_set():
         node.wait_timeouts["recorder"] += 1  # announce anyway: the world decides
-    node.announce()
+    node.announce((node.keys.cmd(vid), node.keys.path(vid)))
+    if node.incarnation == 0 and not node.run_until(agent.peers_reachable, PEERS_WAIT_S) \
+            and not node.stop.is_set():
+        node.wait_timeouts["peers"] += 1  # go on: the path waits are bounded and counted
     agent.run()
     series, extra = agent.outputs()
     node.write_outputs(series, extra)

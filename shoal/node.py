@@ -206,8 +206,11 @@ class Node:
         if msg is not None:
             handler(key, msg)
 
-    def announce(self) -> None:
-        """Declare this process alive (after its subscriptions exist)."""
+    def announce(self, publishes: tuple[str, ...] = ()) -> None:
+        """Declare this process alive (after its subscriptions exist), with the publishers of
+        the keys it will put on (and its events) declared first."""
+        for key in (*publishes, self.keys.events):
+            self.bus.declare(key)
         self.bus.token(self.keys.alive(self.role, self.ident))
 
     def write_outputs(self, series: dict[str, np.ndarray] | None = None,

@@ -124,6 +124,7 @@ def free_port() -> int:
 
 class Bus(Protocol):
     def publish(self, key: str, payload: bytes) -> None: ...
+    def declare(self, key: str) -> Any: ...
     def subscribe(self, key_expr: str, callback: Callback) -> Any: ...
     def token(self, key: str) -> Any: ...
     def watch_alive(self, key_expr: str, callback: Callable[[str, bool], None]) -> Any: ...
@@ -144,15 +145,21 @@ class ZenohBus:
     def publish(self, key: str, payload: bytes) -> None:
         pub = self._pubs.get(key)
         if pub is None:
-            with self._lock:
-                pub = self._pubs.get(key)
-                if pub is None:
-                    cc = (zenoh.CongestionControl.BLOCK if self._block(key)
-                          else zenoh.CongestionControl.DROP)
-                    pub = self.session.declare_publisher(key, congestion_control=cc,
-                                                         express=True)
-                    self._pubs[key] = pub
+            pub = self.declare(key)
         pub.put(payload)
+
+    def declare(self, key: str) -> zenoh.Publisher:
+        """The publisher of `key` (declared once). Declare a process's keys before the run:
+        a first put through a new publisher was seen to reach its subscribers only after
+        more than 0.5 s on a loaded machine (a lockstep wait timed out on it)."""
+        with self._lock:
+            pub = self._pubs.get(key)
+            if pub is None:
+                cc = (zenoh.CongestionControl.BLOCK if self._block(key)
+                      else zenoh.CongestionControl.DROP)
+                pub = self._pubs[key] = self.session.declare_publisher(
+                    key, congestion_control=cc, express=True)
+            return pub
 
     def subscribe(self, key_expr: str, callback: Callback) -> Any:
         """callback(key, payload) on Zenoh's network thread (`indirect=False`: no extra Python
@@ -214,6 +221,9 @@ class MemoryBus:
         self._alive_watch: list[tuple[str, Callable[[str, bool], None]]] = []
         self._tokens: set[str] = set()
         self.published: list[tuple[str, bytes]] = []
+
+    def declare(self, key: str) -> Any:
+        return key
 
     def publish(self, key: str, payload: bytes) -> None:
         self.published.append((key, payload))

@@ -315,7 +315,7 @@ def subscribe(node: Node, world: World) -> None:
 def main(node: Node, wait_for: list[str]) -> int:
     world = World(node, wait_for)
     subscribe(node, world)
-    node.announce()
+    node.announce((node.keys.clock,))
     if not world.wait_startup():
         node.write_outputs(None, {"error": "startup timeout"})
         return 1

@@ -92,7 +92,7 @@ def subscribe(node: Node, sup: Supervisor) -> None:
 def main(node: Node) -> int:
     sup = Supervisor(node)
     subscribe(node, sup)
-    node.announce()
+    node.announce((node.keys.priorities,))
     node.run()
     node.write_outputs(None, {"priority_changes": sup.changes, "liveliness": sup.alive_log})
     return 0
