@@ -38,7 +38,7 @@ from shoal.net import LinkModel, links_from_scenario
 from shoal.node import Node, SeriesLog
 
 SAFE_STOP = np.zeros(2)
-PEERS_WAIT_S = 20.0  # wall s an agent waits for the recorder before announcing itself
+PEERS_WAIT_S = 20.0  # wall s an agent waits for the recorder, then its peers, at start-up
 PATH_WAIT_S = 0.5  # wall s an agent waits for a live neighbour's PathInfo of the last tick
 COORDINATED = ("nominal", "fosm", "fosm-do", "cpf")  # controllers with a gamma consensus
 WORLD_GONE_GRACE_S = 5.0  # wall s without the world's token before the agent gives up
