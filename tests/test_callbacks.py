@@ -42,18 +42,21 @@ MESSAGES = 200
 def spy(monkeypatch):
     """Record how long each Zenoh callback took and which threads published."""
     main = threading.get_ident()
-    record = {"durations": [], "off_main_publish": 0, "on_main_callback": 0}
+    record = {"durations": [], "off_main_publish": 0, "on_main_callback": 0, "samples": 0}
     subscribe, watch, publish = ZenohBus.subscribe, ZenohBus.watch_alive, ZenohBus.publish
 
-    def timed(cb):
+    def timed(cb, counter=None):
         def wrapper(key, value):
             record["on_main_callback"] += threading.get_ident() == main
             t0 = time.perf_counter()
             cb(key, value)
             record["durations"].append(time.perf_counter() - t0)
+            if counter:
+                record[counter] += 1
         return wrapper
 
-    monkeypatch.setattr(ZenohBus, "subscribe", lambda self, k, cb: subscribe(self, k, timed(cb)))
+    monkeypatch.setattr(ZenohBus, "subscribe",
+                        lambda self, k, cb: subscribe(self, k, timed(cb, "samples")))
     monkeypatch.setattr(ZenohBus, "watch_alive", lambda self, k, cb: watch(self, k, timed(cb)))
 
     def spied_publish(self, key, payload):
@@ -124,14 +127,16 @@ def test_callbacks_hand_over_while_the_loop_is_held(tmp_path, spy, role):
         other.watch_alive(node.keys.alive(node.role, node.ident), lambda k, up: up and seen.set())
         assert seen.wait(20), "the process's token never reached the sender"
         # from here on (liveliness history may be handed over on the declaring thread)
-        spy.update(durations=[], on_main_callback=0, off_main_publish=0)
+        spy.update(durations=[], on_main_callback=0, off_main_publish=0, samples=0)
         sent = traffic(node.keys)
         for key, payload in sent:  # the main loop is held: nobody takes from the inbox
             other.publish(key, payload)
         want = expected_items(subscribed, sent)
         assert want > 0
-        wait_for(lambda: node.inbox.qsize() >= want, f"{want} messages in the {role}'s inbox",
+        # count samples, not inbox items: a liveliness event in the inbox is not one of them
+        wait_for(lambda: spy["samples"] >= want, f"{want} samples handed to the {role}",
                  timeout=30)
+        assert node.inbox.qsize() >= want
         assert spy["on_main_callback"] == 0  # every callback ran on a Zenoh thread
         assert max(spy["durations"]) < CALLBACK_BOUND_S
         assert spy["off_main_publish"] == 0
