@@ -329,20 +329,25 @@ class Agent:
             id=self.vid, tick=state.tick, t=state.t, values=values,
             qp_status=qp.status if qp else "", qp_solve_us=float(qp.solve_us) if qp else 0.0,
             active=list(qp.active) if qp else [], active_gamma=list(qp.active_gamma) if qp else [])
-        node.publish(keys.cmd(self.vid), Command(id=self.vid, tick=state.tick, u=u,
-                                                 fallback=fallback, diag=diag))
-        if qp and qp.status in ("infeasible", "fallback") and not self.qp_infeasible_reported:
-            self.qp_infeasible_reported = True  # one Event per run; all are counted in series
-            node.publish(keys.events, Event(t=state.t, level="warning", source=f"agent-{self.vid}",
-                                            text=f"QP {qp.status}: fallback command applied"))
+        path = None
         if state.t + 1e-9 >= self.next_path_t:  # on the fleet-wide schedule k * path_period
             self.next_path_t = (math.floor(state.t / self.path_period + 1e-6) + 1) \
                 * self.path_period
             self.path_seq += 1
-            node.publish(keys.path(self.vid), PathInfo(
+            path = PathInfo(
                 id=self.vid, t=state.t, gamma=float(out.gamma), gamma_dot=float(out.gamma_dot),
                 pose=[float(p) for p in state.pose], u=u, seq=self.path_seq,
-                extra={k: float(v) for k, v in out.path_extra.items()}))
+                extra={k: float(v) for k, v in out.path_extra.items()})
+        # the Command carries the PathInfo too: the world's TickRecord brings it to the
+        # recorder, which then subscribes to no vehicle's key (docs/performance.md)
+        node.publish(keys.cmd(self.vid), Command(id=self.vid, tick=state.tick, u=u,
+                                                 fallback=fallback, diag=diag, path=path))
+        if path is not None:
+            node.publish(keys.path(self.vid), path)
+        if qp and qp.status in ("infeasible", "fallback") and not self.qp_infeasible_reported:
+            self.qp_infeasible_reported = True  # one Event per run; all are counted in series
+            node.publish(keys.events, Event(t=state.t, level="warning", source=f"agent-{self.vid}",
+                                            text=f"QP {qp.status}: fallback command applied"))
         self.log.append(t=state.t, u=u, gamma=out.gamma, gamma_dot=out.gamma_dot,
                         qp_status=qp.status if qp else "",
                         qp_solve_us=qp.solve_us if qp else np.nan,

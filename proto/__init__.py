@@ -14,6 +14,7 @@ from proto.messages import (
     PathInfo,
     Priorities,
     TargetState,
+    TickRecord,
     VehicleState,
     decode,
     encode,
@@ -21,6 +22,7 @@ from proto.messages import (
 
 __all__ = [
     "SCHEMA_VERSION", "Clock", "Command", "DecodeError", "Diagnostics", "Event", "FleetControl",
-    "Keys", "Message", "Obstacles", "PathInfo", "Priorities", "TargetState", "VehicleState",
+    "Keys", "Message", "Obstacles", "PathInfo", "Priorities", "TargetState", "TickRecord",
+    "VehicleState",
     "decode", "encode", "key_class",
 ]

@@ -4,7 +4,12 @@
                                                                  tick's VehicleStates, target
                                                                  reports, detections)
     shoal/<run>/vehicle/<id>/cmd               agent -> world    Command (tagged with the tick,
-                                                                 with the step's Diagnostics)
+                                                                 with the step's Diagnostics
+                                                                 and PathInfo copy)
+    shoal/<run>/world/record                   world -> recorder, supervisor TickRecord (the
+                                                                 tick's Clock and Commands)
+    shoal/<run>/world/progress                 world -> launcher Clock without measurements,
+                                                                 at most every PROGRESS_S wall
     shoal/<run>/vehicle/<id>/path              agent -> agents   PathInfo (gamma, pose, control)
     shoal/<run>/supervisor/priorities          supervisor -> agents Priorities
     shoal/<run>/control                        bridge/launcher -> world FleetControl (pause, stop)
@@ -16,7 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-KEY_CLASSES = ("clock", "cmd", "path", "priorities", "control", "events", "other")
+KEY_CLASSES = ("clock", "cmd", "path", "priorities", "control", "events", "world", "other")
 
 
 @dataclass(frozen=True)
@@ -37,6 +42,14 @@ class Keys:
     def clock(self) -> str:
         return f"shoal/{self.run}/clock"
 
+
+    @property
+    def record(self) -> str:
+        return f"shoal/{self.run}/world/record"
+
+    @property
+    def progress(self) -> str:
+        return f"shoal/{self.run}/world/progress"
 
     def cmd(self, vid: int | str) -> str:
         return f"shoal/{self.run}/vehicle/{vid}/cmd"

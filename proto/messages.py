@@ -130,18 +130,6 @@ class Diagnostics(Message, tag="diag"):
     active_gamma: Ints = []
 
 
-class Command(Message, tag="cmd"):
-    """Control command of vehicle `id` for tick `tick`: u = [v_f, omega] or [ux, uy], with the
-    step's diagnostics (one put per agent and tick; the world reads u, the supervisor and the
-    recorder the diagnostics)."""
-
-    id: Id
-    tick: Tick
-    u: Vec2
-    fallback: bool = False
-    diag: Diagnostics | None = None
-
-
 class PathInfo(Message, tag="path"):
     """What a vehicle tells neighbours: path variable, its rate, pose, control (Assumption 5)."""
 
@@ -153,6 +141,32 @@ class PathInfo(Message, tag="path"):
     u: Vec2
     seq: Tick = 0
     extra: FMap = {}
+
+
+class Command(Message, tag="cmd"):
+    """Control command of vehicle `id` for tick `tick`: u = [v_f, omega] or [ux, uy], with the
+    step's diagnostics and, on a tick the vehicle also published its PathInfo, a copy of it
+    (one put per agent and tick; the world reads u and forwards the Command in its
+    TickRecord, from which the supervisor reads the diagnostics and the recorder all three)."""
+
+    id: Id
+    tick: Tick
+    u: Vec2
+    fallback: bool = False
+    diag: Diagnostics | None = None
+    path: PathInfo | None = None
+
+
+class TickRecord(Message, tag="record"):
+    """What the world sent and received in one tick, for the processes that watch the whole
+    fleet (recorder, supervisor): its Clock and every Command it received since the last
+    record (late ones too), each as the original (key, payload) pair. One put per tick
+    instead of one per vehicle to each watcher (docs/performance.md)."""
+
+    tick: Tick
+    t: NonNegative
+    keys: Annotated[list[Str], msgspec.Meta(max_length=MAX_ARRAY)] = []
+    payloads: Annotated[list[bytes], msgspec.Meta(max_length=MAX_ARRAY)] = []
 
 
 class Priorities(Message, tag="priorities"):
@@ -180,7 +194,8 @@ class Event(Message, tag="event"):
 
 
 _KINDS: tuple[type[Message], ...] = (Clock, VehicleState, Command, PathInfo, Diagnostics,
-                                      TargetState, Obstacles, Priorities, FleetControl, Event)
+                                      TargetState, Obstacles, Priorities, FleetControl, Event,
+                                      TickRecord)
 _REGISTRY: dict[str, type[Message]] = {}
 for _cls in _KINDS:
     _cls.KIND = _cls.__struct_config__.tag

@@ -31,6 +31,7 @@ from proto import (
     PathInfo,
     Priorities,
     TargetState,
+    TickRecord,
     VehicleState,
     encode,
 )
@@ -53,6 +54,8 @@ def template(kind: type[Message], ident: int = 1) -> Message:
         Obstacles: lambda: Obstacles(t=0.1, ids=[1], corners=[[0.0, 0.0]] * 4, observer=ident),
         Priorities: lambda: Priorities(t=0.1, priorities={"1": 1}),
         FleetControl: lambda: FleetControl(action="pause", source="fuzz"),
+        TickRecord: lambda: TickRecord(tick=1, t=0.1, keys=["shoal/fuzz/clock"],
+                                       payloads=[encode(Clock(tick=1, t=0.1, dt=0.1))]),
     }[kind]()
 
 
@@ -133,9 +136,10 @@ def fleet_targets(keys: Keys, vehicle_ids: list[int],
     n = len(vehicle_ids)
     listeners = n if path_listeners is None else path_listeners
     out = [Target(keys.clock, Clock, n), Target(keys.control, FleetControl, 1),
-           Target(keys.priorities, Priorities, n)]
-    for v in vehicle_ids:  # a Command is decoded by the world and the supervisor
-        out += [Target(keys.cmd(v), Command, 2, v),
+           Target(keys.priorities, Priorities, n), Target(keys.record, TickRecord, 1)]
+    for v in vehicle_ids:  # a Command is decoded by the world (the supervisor reads the
+        # valid ones the world forwards in its TickRecord)
+        out += [Target(keys.cmd(v), Command, 1, v),
                 Target(keys.path(v), PathInfo, listeners, v)]
     return out
 

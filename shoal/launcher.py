@@ -431,7 +431,10 @@ class Launcher:
             watcher.watch_alive(Keys(self.run_id).alive_all,
                                 lambda key, up: put(("alive", key, up)))
             self.watcher = watcher
-            watcher.subscribe(Keys(self.run_id).clock,
+            # process faults are timed in sim time: every tick's Clock; else the world's
+            # progress Clock (a few per wall second) is enough for the progress line
+            keys = Keys(self.run_id)
+            watcher.subscribe(keys.clock if self.schedule.actions else keys.progress,
                               lambda key, payload: put(("clock", key, payload)))
             world = self.by_role("world")[0]
             last = [-1e9]

@@ -114,13 +114,17 @@ class Node:
         self._timer_seq = itertools.count()
         self.wait_timeouts: dict[str, int] = defaultdict(int)  # bounded waits that timed out
         self.received_at = 0.0  # monotonic wall time the message being handled arrived
+        self.payload: Any = b""  # the raw payload of the message being handled
         self.bus = ZenohBus(options_from_args(args), block=must_not_drop)
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, lambda *_: self.stop.set())
 
-    def publish(self, key: str, msg: Message) -> None:
-        self.bus.publish(key, encode(msg))
+    def publish(self, key: str, msg: Message) -> bytes:
+        """Encode and put `msg` on `key`; returns the payload sent."""
+        payload = encode(msg)
+        self.bus.publish(key, payload)
         self.counters.published[key_class(key)] += 1
+        return payload
 
     def receive(self, key: str, payload: bytes, expected: type[Message] | None) -> Any:
         """Decode `payload`; on failure count it as malformed and return None."""
@@ -199,6 +203,7 @@ class Node:
 
     def _dispatch(self, item: tuple[Any, Any, str, Any, float]) -> None:
         handler, expected, key, payload, self.received_at = item
+        self.payload = payload  # the bytes of the message being handled (the world forwards)
         if expected is ALIVE or expected is RAW:
             handler(key, payload)
             return

@@ -1,6 +1,12 @@
-"""The recorder process: subscribes to shoal/<run>/** and writes RUN_DIR/run.mcap.
+"""The recorder process: writes RUN_DIR/run.mcap of everything the fleet says.
 
-Channels: every key as received (topic = the Zenoh key, message encoding "msgpack", no schema;
+It subscribes to the world's TickRecord (each tick's Clock and every Command, with the
+PathInfo a Command carries) and to the keys that are not in it (priorities, control, events);
+each recorded item goes on the channel of its original key, so the file is the same as if every
+key had been subscribed to, at one message per tick instead of one per vehicle
+(docs/performance.md).
+
+Channels: every key (topic = the Zenoh key, message encoding "msgpack", no schema;
 undecodable payloads are kept too), plus json channels with Foxglove schemas from
 shoal.foxglove.FoxgloveConverter. log_time is sim time (ns): the message's own `t`, else the
 latest clock. On stop it drains what is still arriving, then closes the file with finish().
@@ -13,7 +19,7 @@ from pathlib import Path
 
 from mcap.writer import CompressionType, Writer
 
-from proto import Clock, DecodeError, decode, key_class
+from proto import Clock, Command, DecodeError, TickRecord, decode, encode, key_class
 from shoal.foxglove import FoxgloveConverter, JsonChannels
 from shoal.node import Node
 
@@ -41,7 +47,26 @@ class Recorder:
         if not self.closed:
             self.write(key, payload, time.time_ns())
 
-    def write(self, key: str, payload: bytes, wall_ns: int) -> None:
+    def on_record(self, key: str, payload: bytes) -> None:
+        """A TickRecord: each of its items on its own key; a Command's PathInfo on the path
+        key of its vehicle (the bytes the agent put there: same encoder)."""
+        if self.closed:
+            return
+        try:
+            record = decode(payload, TickRecord)
+        except DecodeError as err:
+            self.node.counters.malformed_message(key, err)
+            self.write(key, payload, time.time_ns())  # kept, as any undecodable payload
+            return
+        wall_ns = time.time_ns()
+        for item_key, item in zip(record.keys, record.payloads, strict=False):
+            msg = self.write(item_key, item, wall_ns)
+            if isinstance(msg, Command) and msg.path is not None:
+                self.write(self.node.keys.path(msg.id), encode(msg.path), wall_ns)
+
+    def write(self, key: str, payload: bytes, wall_ns: int) -> object:
+        """Record one message on its key's channel (and its Foxglove channels); returns it
+        decoded, or None."""
         counters = self.node.counters
         counters.received[key_class(key)] += 1
         msg = None
@@ -65,11 +90,20 @@ class Recorder:
         if msg is not None and self.foxglove is not None:
             for topic, schema, body in self.foxglove.convert(key, msg, t_ns * 1e-9):
                 self.json.write(topic, schema, body, t_ns, wall_ns)
+        return msg
 
     def close(self) -> None:
         self.closed = True
         self.writer.finish()
         self.fh.close()
+
+
+def subscribe(node: Node, rec: Recorder) -> None:
+    """The TickRecord and every key it does not carry (docs/protocol.md)."""
+    keys = node.keys
+    node.subscribe_raw(keys.record, rec.on_record)
+    for key in (keys.priorities, keys.control, keys.events):
+        node.subscribe_raw(key, rec.on_sample)
 
 
 def main(node: Node) -> int:
@@ -79,7 +113,7 @@ def main(node: Node) -> int:
     # a restarted recorder writes a new segment; the launcher merges them (shoal recover)
     name = f"run.{node.incarnation}.mcap" if node.incarnation else "run.mcap"
     rec = Recorder(node, node.run_dir / name)
-    node.subscribe_raw(node.keys.all, rec.on_sample)
+    subscribe(node, rec)
     node.announce()
     node.run()
     node.drain(QUIET_S, DRAIN_CAP_S)  # the backlog, then what still arrives

@@ -4,7 +4,8 @@ Zenoh's own `transport/auth/usrpwd` authenticates every session at the router ag
 `dictionary_file` of `user:password` lines; Zenoh's `access_control` on the router, generated
 here from the scenario, decides which user may put on which key (default deny):
 
-    world        clock (the tick's measurements ride on it), events
+    world        clock (the tick's measurements ride on it), world/record, world/progress,
+                 events
     agent-<id>   vehicle/<id>/cmd (with its diagnostics), vehicle/<id>/path, events
     supervisor   supervisor/priorities, events
     bridge, launcher   control, events
@@ -42,7 +43,7 @@ def fleet_users(vehicle_ids: list[int], bridge: bool) -> list[str]:
 def put_keys(user: str, run: str) -> list[str]:
     root = f"shoal/{run}"
     own = {
-        "world": ["clock"],
+        "world": ["clock", "world/record", "world/progress"],
         "supervisor": ["supervisor/priorities"],
         "bridge": ["control"],
         "launcher": ["control"],

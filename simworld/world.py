@@ -6,6 +6,11 @@ reports due, the detections), wait until every live agent has published its Comm
 one control period with RK4 at the physics rate, repeat. Realtime: publish tick k at wall time
 k dt, take the Commands that arrive by (k + 1) dt, hold the older one of a vehicle that missed.
 
+After each tick's commands are in (lockstep) or its deadline passed (realtime) the world puts
+one TickRecord: the tick's Clock and every Command it received since the last record, as the
+original bytes, so the recorder and the supervisor get one message per tick, not one per
+vehicle. A progress Clock (no measurements) goes to the launcher at most every PROGRESS_S.
+
 Failsafe for a vehicle whose commands stop: hold its last command for world.failsafe_hold_s of
 sim time, then command zero (stop). Every failsafe start is reported as an Event.
 
@@ -30,7 +35,16 @@ from typing import Any
 
 import numpy as np
 
-from proto import Clock, Command, Event, FleetControl, Obstacles, TargetState, VehicleState
+from proto import (
+    Clock,
+    Command,
+    Event,
+    FleetControl,
+    Obstacles,
+    TargetState,
+    TickRecord,
+    VehicleState,
+)
 from shoal.node import Node, SeriesLog
 from simworld.deadline import DeadlineStats
 from simworld.dynamics import FleetModel, GaussMarkovGust
@@ -39,6 +53,7 @@ from simworld.target import target_from_table
 
 STARTUP_TIMEOUT_S = 60.0
 PAUSED_CLOCK_S = 0.5  # wall period of the paused=True Clock while the fleet is paused
+PROGRESS_S = 0.2  # wall period of the progress Clock for the launcher (a progress line)
 
 
 class World:
@@ -99,9 +114,15 @@ class World:
         self.down: set[int] = set()  # agents whose token vanished
         self.rejoining: dict[int, float] = {}  # vid -> sim t its token came back
         self.rejoins: list[dict[str, Any]] = []
+        # the tick's TickRecord: its Clock and every Command received since the last record
+        self.record_keys: list[str] = []
+        self.record_payloads: list[bytes] = []
+        self.next_progress = 0.0  # wall time of the next progress Clock
 
     # --- handlers (on the main loop): decode already done by Node ---
     def on_cmd(self, key: str, msg: Command) -> None:
+        self.record_keys.append(key)  # recorded whether applied or not (late, unknown id)
+        self.record_payloads.append(self.node.payload)
         i = self.index.get(msg.id)
         if i is None:
             return
@@ -185,9 +206,27 @@ class World:
             pose, vel = self.measured(i)
             states.append(VehicleState(id=vid, tick=k, t=t, pose=pose, vel=vel))
         self.tick_wall = time.monotonic()
-        self.node.publish(self.node.keys.clock, Clock(
-            tick=k, t=t, dt=self.dt, paused=self.paused, states=states, targets=targets,
-            detections=detections))
+        self.publish_clock(Clock(tick=k, t=t, dt=self.dt, paused=self.paused, states=states,
+                                 targets=targets, detections=detections))
+
+    def publish_clock(self, clock: Clock) -> None:
+        """Put a Clock, keep it for the tick's record, and tell the launcher the progress
+        (at most every PROGRESS_S wall, and the final one)."""
+        keys = self.node.keys
+        self.record_keys.append(keys.clock)
+        self.record_payloads.append(self.node.publish(keys.clock, clock))
+        now = time.monotonic()
+        if now >= self.next_progress or clock.final:
+            self.next_progress = now + PROGRESS_S
+            self.node.publish(keys.progress, Clock(tick=clock.tick, t=clock.t, dt=clock.dt,
+                                                   paused=clock.paused, final=clock.final))
+
+    def publish_record(self, k: int, t: float) -> None:
+        """The TickRecord of what went out and came in since the last one."""
+        if self.record_keys:
+            self.node.publish(self.node.keys.record, TickRecord(
+                tick=k, t=t, keys=self.record_keys, payloads=self.record_payloads))
+            self.record_keys, self.record_payloads = [], []
 
     def apply_commands(self, t: float) -> None:
         hold = self.node.scenario["world"]["failsafe_hold_s"]
@@ -263,15 +302,16 @@ class World:
                 self.timeouts += 1
                 self.node.wait_timeouts["commands"] += 1
                 self.unresponsive |= self._live_agents() - set(self.cmds)
+            self.publish_record(k, t)
             if k == self.ticks or stop.is_set():  # the last tick is answered (and
                 break  # logged) too, not integrated; a stop request is not a silent vehicle
             self.apply_commands(t)
             self.tick = -1
             self.integrate(t)
         self.loop_wall_s = time.monotonic() - wall0
-        self.node.publish(self.node.keys.clock,
-                          Clock(tick=max(self.tick, 0), t=min(k, self.ticks) * self.dt,
-                                dt=self.dt, final=True))
+        t_end = min(k, self.ticks) * self.dt
+        self.publish_clock(Clock(tick=max(self.tick, 0), t=t_end, dt=self.dt, final=True))
+        self.publish_record(max(self.tick, 0), t_end)
 
     def hold(self, k: int) -> float:
         """While paused: re-publish the last Clock with paused=True every PAUSED_CLOCK_S (wall),
@@ -280,8 +320,8 @@ class World:
         held0 = time.monotonic()
         last = max(k - 1, 0)
         while self.paused and not self.node.stop.is_set():
-            self.node.publish(self.node.keys.clock,
-                              Clock(tick=last, t=last * self.dt, dt=self.dt, paused=True))
+            self.publish_clock(Clock(tick=last, t=last * self.dt, dt=self.dt, paused=True))
+            self.publish_record(last, last * self.dt)
             self.node.run_until(lambda: not self.paused, PAUSED_CLOCK_S)
         return time.monotonic() - held0
 
@@ -315,7 +355,7 @@ def subscribe(node: Node, world: World) -> None:
 def main(node: Node, wait_for: list[str]) -> int:
     world = World(node, wait_for)
     subscribe(node, world)
-    node.announce((node.keys.clock,))
+    node.announce((node.keys.clock, node.keys.record, node.keys.progress))
     if not world.wait_startup():
         node.write_outputs(None, {"error": "startup timeout"})
         return 1

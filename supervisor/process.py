@@ -3,14 +3,15 @@
 Desired priorities come from the scenario (vehicle `priority`, default its id). With
 `priorities = true` the vector is made consistent with the agents' active-constraint reports
 (Command.diag.active / active_gamma) by the consistency graph (4.35) and Algorithm 1; it is
-published at supervisor.rate (sim time) and at once when it changes.
+published at supervisor.rate (sim time) and at once when it changes. The reports come in the
+world's TickRecord (one message per tick carrying every Command), not from each vehicle.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from proto import Command, Diagnostics, Event, Priorities
+from proto import Command, Diagnostics, Event, Priorities, TickRecord, key_class
 from shoal.node import Node
 from supervisor.priority import consistency_graph, consistent_priorities
 
@@ -33,6 +34,14 @@ class Supervisor:
         self.seq = 0
         self.changes: list[dict[str, Any]] = []
         self.alive_log: list[dict[str, Any]] = []
+
+    def on_record(self, key: str, record: TickRecord) -> None:
+        """Every Command of the world's tick record, in the order the world received them."""
+        for item_key, payload in zip(record.keys, record.payloads, strict=False):
+            if key_class(item_key) == "cmd":
+                msg = self.node.receive(item_key, payload, Command)
+                if msg is not None:
+                    self.on_cmd(item_key, msg)
 
     def on_cmd(self, key: str, msg: Command) -> None:
         if msg.diag is not None:
@@ -85,7 +94,7 @@ class Supervisor:
 
 def subscribe(node: Node, sup: Supervisor) -> None:
     """Every subscription of the supervisor; the handlers run on the main loop."""
-    node.subscribe(node.keys.cmd("*"), Command, sup.on_cmd)
+    node.subscribe(node.keys.record, TickRecord, sup.on_record)
     node.watch_alive(node.keys.alive_all, sup.on_alive)
 
 

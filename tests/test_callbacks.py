@@ -24,6 +24,7 @@ from proto import (
     Keys,
     PathInfo,
     Priorities,
+    TickRecord,
     VehicleState,
     encode,
 )
@@ -78,17 +79,20 @@ def make_node(tmp_path: Path, role: str, ident: int, port: int) -> Node:
 
 
 def traffic(keys: Keys) -> list[tuple[str, bytes]]:
-    """MESSAGES messages on every key a fleet process listens to."""
+    """MESSAGES messages (and a record per tick) on every key a fleet process listens to."""
     out = []
     for k in range(MESSAGES // 4):
         t = 0.1 * k
         states = [VehicleState(id=i, tick=k, t=t, pose=[5.0 * i, 0.0, 0.0], vel=[0.0, 0.0])
                   for i in (1, 2, 3)]
-        out += [(keys.clock, encode(Clock(tick=k, t=t, dt=0.1, states=states))),
+        clock = encode(Clock(tick=k, t=t, dt=0.1, states=states))
+        cmd = encode(Command(id=1, tick=k, u=[0.0, 0.0], diag=Diagnostics(id=1, tick=k, t=t)))
+        out += [(keys.clock, clock),
                 (keys.path(2), encode(PathInfo(id=2, t=t, gamma=0.0, gamma_dot=1.0,
                                                pose=[5.0, 0.0, 0.0], u=[1.0, 0.0]))),
-                (keys.cmd(1), encode(Command(id=1, tick=k, u=[0.0, 0.0],
-                                             diag=Diagnostics(id=1, tick=k, t=t)))),
+                (keys.cmd(1), cmd),
+                (keys.record, encode(TickRecord(tick=k, t=t, keys=[keys.clock, keys.cmd(1)],
+                                                payloads=[clock, cmd]))),
                 (keys.events, encode(Event(t=t, text="x")))]
     out.append((keys.priorities, encode(Priorities(t=0.0, priorities={"1": 1}))))
     return out
@@ -119,7 +123,7 @@ def test_callbacks_hand_over_while_the_loop_is_held(tmp_path, spy, role):
         supervisor_process.subscribe(node, obj)
     else:
         obj = recorder_mod.Recorder(node, tmp_path / "run.mcap")
-        node.subscribe_raw(node.keys.all, obj.on_sample)
+        recorder_mod.subscribe(node, obj)
     other = ZenohBus(ZenohOptions(connect=[f"tcp/127.0.0.1:{port}"]))
     try:
         node.announce()
@@ -132,6 +136,8 @@ def test_callbacks_hand_over_while_the_loop_is_held(tmp_path, spy, role):
         for key, payload in sent:  # the main loop is held: nobody takes from the inbox
             other.publish(key, payload)
         want = expected_items(subscribed, sent)
+        records = sum(key == node.keys.record for key, _ in sent) \
+            if node.keys.record in subscribed else 0
         assert want > 0
         # count samples, not inbox items: a liveliness event in the inbox is not one of them
         wait_for(lambda: spy["samples"] >= want, f"{want} samples handed to the {role}",
@@ -145,8 +151,8 @@ def test_callbacks_hand_over_while_the_loop_is_held(tmp_path, spy, role):
         assert node.inbox.empty()
         if role == "agent":
             assert obj.state is not None and obj.state.tick == MESSAGES // 4 - 1
-        elif role == "recorder":
-            assert obj.count == want
+        elif role == "recorder":  # a record is written as its 2 items, on their own keys
+            assert obj.count == want + records
         elif role == "supervisor":
             assert obj.ticks[1] == MESSAGES // 4 - 1
         assert spy["off_main_publish"] == 0

@@ -107,7 +107,7 @@ def test_garbage_on_cmd_and_path_keys_is_dropped_and_counted(tmp_path):
 
     s = json.loads((out / "summary.json").read_text())
     dropped = s["messages"]["by_class"]["malformed_dropped"]
-    assert dropped["cmd"] == 2 * 40  # the world and the supervisor subscribe to commands
+    assert dropped["cmd"] == 40  # the world subscribes to commands (and forwards valid ones)
     assert dropped["path"] == 3 * 40  # every agent hears vehicle 2's path key
     assert s["messages"]["malformed_dropped"] == dropped["cmd"] + dropped["path"]
     assert s["failsafe"]["events"] == 0  # the valid traffic went on: every command in time

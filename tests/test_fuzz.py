@@ -21,7 +21,8 @@ def test_every_fuzzed_payload_is_rejected_by_decode(target):
 
 def test_fleet_targets_cover_every_subscribed_key():
     keys = {t.key: t.receivers for t in fleet_targets(Keys("r"), [1, 2, 3])}
-    assert keys["shoal/r/vehicle/2/cmd"] == 2  # the world and the supervisor
+    assert keys["shoal/r/vehicle/2/cmd"] == 1  # the world (it forwards the valid ones)
     assert keys["shoal/r/vehicle/2/path"] == 3  # every agent
     assert keys["shoal/r/clock"] == 3  # every agent: the tick's states, targets, detections
-    assert len(keys) == 3 + 2 * 3
+    assert keys["shoal/r/world/record"] == 1  # the supervisor
+    assert len(keys) == 4 + 2 * 3

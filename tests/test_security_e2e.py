@@ -55,9 +55,8 @@ def test_wrong_credentials_and_foreign_keys_get_nothing_through(tmp_path):
     assert proc.returncode == 0, stderr
     assert b"foreign-key" not in seen and b"wrong-credentials" not in seen
     s = json.loads((out / "summary.json").read_text())
-    # the world and the supervisor heard exactly the 20 garbage commands that were allowed
-    # through (own key)
-    assert s["messages"]["by_class"]["malformed_dropped"] == {"cmd": 2 * 20}
+    # the world heard exactly the 20 garbage commands that were allowed through (own key)
+    assert s["messages"]["by_class"]["malformed_dropped"] == {"cmd": 20}
 
 
 def _try(make):
