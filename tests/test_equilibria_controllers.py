@@ -5,7 +5,13 @@ import pytest
 
 from shoal.equilibria.analysis import analyse
 from shoal.equilibria.compatibility import compatible_hessian, is_compatible, monotonicity_margin
-from shoal.equilibria.controllers import AdaptiveCLF, nominal_control, rotating_from_problem
+from shoal.equilibria.controllers import (
+    AdaptiveCLF,
+    ControlFailure,
+    RotatingCLF,
+    nominal_control,
+    rotating_from_problem,
+)
 from shoal.equilibria.problem_file import load_problem
 from shoal.equilibria.simulator import ended_at, rk4, single_cbf_closed_loop
 
@@ -74,3 +80,25 @@ def test_rotating_clf_avoids_top_equilibrium(x0):  # fact 25, sigma = exp(-h^2)
     assert np.linalg.norm(tr[-1, :2]) < 0.1
     assert np.min(np.linalg.norm(tr[:, :2] - [0.0, 4.5], axis=1)[200:]) > 0.1
     assert pf.problem.barrier_values(tr[:, :2]).min() >= -1e-6
+
+
+# V_r = 0.5 |x|^2 (isotropic: omega enters no row) and eps = 5: at (0.3, 3), inside the obstacle
+# of radius 1.5 at (0, 3), both CBF rows of (5.113) act on u_x alone with opposite signs and
+# cannot hold together (h = -1.08, h_D = -1.43): the QP is infeasible.
+INFEASIBLE = (RotatingCLF(np.eye(2), np.array([0.0, 3.0]), 1.5, eps=5.0), np.array([0.3, 3.0]))
+
+
+def test_a_rotating_qp_without_solution_says_so_and_applies_the_safe_command():
+    law, x = INFEASIBLE
+    r = law.step(x, 0.0)
+    assert r.failed and r.status == "infeasible"
+    assert np.array_equal(r.u, [0.0, 0.0]) and r.omega == law.omega_eps
+    ok = law.step(np.array([0.2, 7.0]), 0.0)  # outside the obstacle: the QP is solved
+    assert ok.status == "solved" and not ok.failed and np.linalg.norm(ok.u) > 0
+
+
+def test_the_rotating_closed_loop_stops_at_a_failed_qp_instead_of_integrating_a_fallback():
+    law, x = INFEASIBLE
+    with pytest.raises(ControlFailure, match="infeasible") as exc:
+        law.rhs(np.array([*x, 0.0]))
+    assert exc.value.status == "infeasible"

@@ -45,6 +45,21 @@ def test_rotating_from_above_reaches_goal_neighbourhood():
     assert np.linalg.norm(x) < 0.1 and hmin > -1e-3
 
 
+def test_rotating_reports_an_infeasible_qp_and_stops():
+    """Inside its obstacle (pushed there), isotropic V_r, eps = 5: QP (5.113) has no solution
+    (tests/test_equilibria_controllers.py); the step says so and commands u = 0."""
+    veh = {"controller": "clf_rotating", "goals": [[0.0, 0.0]],
+           "params": {"eps": 5.0, "obstacles": [{"center": [0.0, 3.0], "axes": [1.5, 1.5]}]}}
+    ctrl = make_controller(veh, {"world": {"u_max": 5.0}}, "v")
+    out = ctrl.step(Observation(t=0.0, dt=0.1, tick=0, pose=np.array([0.3, 3.0, 0.0]),
+                                vel=np.zeros(2)))
+    assert out.qp.status == "infeasible" and out.qp.fallback
+    assert np.array_equal(out.u, [0.0, 0.0])
+    out = ctrl.step(Observation(t=0.1, dt=0.1, tick=1, pose=np.array([0.2, 7.0, 0.0]),
+                                vel=np.zeros(2)))
+    assert out.qp.status == "solved" and not out.qp.fallback and out.qp.solve_us > 0
+
+
 def test_missing_goal_is_a_scenario_error():
     with pytest.raises(ScenarioError, match="goals"):
         make_controller({"controller": "clf_nominal"}, SCENARIO, "vehicles[0]")

@@ -63,3 +63,35 @@ def test_compatible_and_rotating_clfs_reach_the_goal_safely(fleet, vid, controll
                        - np.array(scenario["vehicles"][1]["goals"][0]))  # same start as nominal
     assert np.linalg.norm(poses[-1, i] - goal) < tol
     assert barrier(poses[:, i], ob).min() >= -1e-6
+
+
+INFEASIBLE_ROTATING = """
+name = "rotating_infeasible"
+[run]
+duration = 1.0
+control_rate = 10.0
+physics_rate = 50.0
+[controller]
+eps = 5.0
+[[vehicles]]
+id = 1
+model = "integrator"
+controller = "clf_rotating"
+start = [0.3, 3.0]
+goals = [[0.0, 0.0]]
+params = { obstacles = [{ center = [0.0, 3.0], axes = [1.5, 1.5] }] }
+"""
+
+
+def test_a_failed_rotating_qp_is_counted_in_the_summary_and_the_vehicle_stops(tmp_path):
+    """Started inside its obstacle with V_r = 0.5 |x|^2 and eps = 5, the rotating CLF's QP has
+    no solution at any step (tests/test_equilibria_controllers.py): every step is reported
+    infeasible and applies the safe command u = 0."""
+    path = tmp_path / "rot.toml"
+    path.write_text(INFEASIBLE_ROTATING)
+    run = run_fleet(tmp_path / "run", str(path), timeout=300)
+    assert run.proc.returncode == 0, run.proc.stderr
+    qp = run.summary["qp"]
+    assert qp["solves"] > 0 and qp["infeasible"] == qp["fallbacks"] == qp["solves"]
+    world = np.load(run.run_dir / "series" / "world.npz")
+    assert np.allclose(world["pose"][:, :2], [0.3, 3.0])

@@ -82,14 +82,18 @@ class _Base:
 
     def _out(self, u: np.ndarray | None, x: np.ndarray, status: str, solve_us: float = 0.0,
              active: list[int] | None = None) -> ControlOutput:
+        """u None: the QP had no solution (solver status `status`); the documented fallback
+        u = 0 is applied (x_dot = u = 0 keeps every h where it is), reported as status
+        "infeasible" (an infeasible QP) or "fallback" (any other failure), fallback = True."""
         fallback = u is None
         u = np.zeros(2) if u is None else np.clip(u, -self.u_max, self.u_max)
         hmin = float(self.problem.barrier_values(x).min()) if self.problem.cbf_hessians else 1.0
+        if fallback:
+            status = "infeasible" if status == "infeasible" else "fallback"
         return ControlOutput(u=u, gamma=0.0, gamma_dot=0.0,
                              values={"goal_distance": float(np.linalg.norm(
                                  x - self.problem.clf_center)), "min_barrier": hmin},
-                             qp=QPReport("fallback" if fallback else status, solve_us,
-                                         active or [], fallback=fallback))
+                             qp=QPReport(status, solve_us, active or [], fallback=fallback))
 
 
 class ClfNominal(_Base):
@@ -124,14 +128,16 @@ class ClfAdaptive(_Base):
         self.z[:2] = x
         try:
             zdot = self.law.rhs(self.z)
-        except ControlFailure:
-            return self._out(None, x, "infeasible")
+        except ControlFailure as exc:
+            return self._out(None, x, exc.status)
         self.z[2:] += obs.dt * zdot[2:]
         return self._out(zdot[:2], x, "solved")
 
 
 class ClfRotating(_Base):
-    """Rotating non-radial CLF (5.108)-(5.113), one circular obstacle; theta integrated."""
+    """Rotating non-radial CLF (5.108)-(5.113), one circular obstacle; theta integrated.
+    While D ~ 0 no QP is posed (status "bypass", u = 0, omega = omega_eps); a QP without a
+    solution applies the same command and reports it (RotatingStep, `_out`)."""
 
     def __init__(self, vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> None:
         super().__init__(vehicle, scenario, key)
@@ -149,6 +155,6 @@ class ClfRotating(_Base):
 
     def step(self, obs: Observation) -> ControlOutput:
         x = np.asarray(obs.pose[:2], float)
-        u, omega = self.law.control(x - self.problem.clf_center, self.theta)
-        self.theta += obs.dt * omega
-        return self._out(u, x, "solved")
+        r = self.law.step(x - self.problem.clf_center, self.theta)
+        self.theta += obs.dt * r.omega
+        return self._out(None if r.failed else r.u, x, r.status, r.solve_us)

@@ -21,14 +21,18 @@ from shoal.equilibria.problem import QuadraticProblem
 
 
 class ControlFailure(RuntimeError):
-    """A controller QP without a solution (status in the message)."""
+    """A controller QP without a solution; `status` is the solver's (solve_qp) status."""
+
+    def __init__(self, what: str, status: str) -> None:
+        super().__init__(f"{what}: {status}")
+        self.status = status
 
 
 def nominal_control(problem: QuadraticProblem, x: np.ndarray,
                     H: np.ndarray | None = None) -> np.ndarray:
     sol = solve_generalised_qp(problem.generalised_qp(H), x)
     if sol.u is None:
-        raise ControlFailure(f"CLF-CBF QP: {sol.status}")
+        raise ControlFailure("CLF-CBF QP", sol.status)
     return sol.u
 
 
@@ -39,7 +43,7 @@ def safety_filter(problem: QuadraticProblem, u_nom: Callable[[np.ndarray], np.nd
     qp = GeneralisedQP(base.system, None, base.cbfs, betas=base.betas, u_nom=u_nom)
     sol = solve_generalised_qp(qp, x)
     if sol.u is None:
-        raise ControlFailure(f"safety filter: {sol.status}")
+        raise ControlFailure("safety filter", sol.status)
     return sol.u
 
 
@@ -100,6 +104,22 @@ _S = np.array([[0.0, -1.0], [1.0, 0.0]])  # S(omega) = omega _S for n = 2
 
 
 @dataclass(frozen=True)
+class RotatingStep:
+    """What one step of the rotating CLF applies and why: status "solved" (QP (5.113)),
+    "bypass" (D ~ 0, no QP) or the solver's status of a QP without a solution (then u = 0,
+    omega = omega_eps: the safe command)."""
+
+    u: np.ndarray
+    omega: float
+    status: str
+    solve_us: float = 0.0
+
+    @property
+    def failed(self) -> bool:
+        return self.status not in ("solved", "bypass")
+
+
+@dataclass(frozen=True)
 class RotatingCLF:
     """Sec. 5.2, n = 2, f = 0, g = I. State (x, theta) with Q = R(theta), Q_dot = Q S(omega).
     (5.108) V = V_r(Q x) = 0.5 x' Q' H_r Q x (the quadratic used directly, as in sec. 5.2.2);
@@ -137,10 +157,14 @@ class RotatingCLF:
         return {"V": V, "gV": gV, "dV": dV, "h": h, "gh": gh, "D": D, "gD": gD, "dD": dD,
                 "hD": hD, "ghD": ghD, "dhD": sg * dD}
 
-    def control(self, x: np.ndarray, theta: float) -> tuple[np.ndarray, float]:
+    def step(self, x: np.ndarray, theta: float) -> RotatingStep:
+        """One step of (5.113). While D ~ 0 no QP is posed: u = 0, omega = omega_eps
+        (status "bypass"). A QP without a solution gives the same command, the safe one
+        (x_dot = u = 0 keeps every h where it is; theta enters no barrier h), with the solver's
+        status."""
         q = self.parts(x, theta)
         if q["D"] < 1e-10:
-            return np.zeros(2), self.omega_eps
+            return RotatingStep(np.zeros(2), self.omega_eps, "bypass")
         P = 2.0 * np.diag([1.0, 1.0, self.p1, self.p2])
         G = np.array([
             [*q["gV"], q["dV"], -1.0],  # (CLF) grad V' u + dV/dtheta omega - delta <= -alpha V
@@ -148,14 +172,22 @@ class RotatingCLF:
             [*(-q["ghD"]), -q["dhD"], 0.0],  # (CBF2) -(grad h_D' u + dh_D omega) <= beta h_D
         ])
         h_u = np.array([-self.alpha * q["V"], self.beta * q["h"], self.beta * q["hD"]])
-        res = solve_qp(P, np.zeros(4), G, h_u)
+        # rows scaled to unit norm (same feasible set): sigma(h) = exp(-h^2) makes the h_D row
+        # ~1e-12 a few metres from the obstacle, where piqp stopped at max_iter (sec. 5.2.2
+        # example, 6-25 of 4800 steps per trajectory)
+        norms = np.linalg.norm(G, axis=1)
+        norms[norms == 0.0] = 1.0
+        res = solve_qp(P, np.zeros(4), G / norms[:, None], h_u / norms)
         if res.x is None:
-            return np.zeros(2), self.omega_eps
-        return res.x[:2], float(res.x[2])
+            return RotatingStep(np.zeros(2), self.omega_eps, res.status, res.solve_us)
+        return RotatingStep(res.x[:2], float(res.x[2]), "solved", res.solve_us)
 
     def rhs(self, z: np.ndarray) -> np.ndarray:
-        u, omega = self.control(z[:2], float(z[2]))
-        return np.array([u[0], u[1], omega])
+        """Closed loop (x_dot, theta_dot); raises ControlFailure when the QP has no solution."""
+        r = self.step(z[:2], float(z[2]))
+        if r.failed:
+            raise ControlFailure("rotating CLF QP (5.113)", r.status)
+        return np.array([r.u[0], r.u[1], r.omega])
 
 
 def rotating_from_problem(problem: QuadraticProblem, opts: dict) -> RotatingCLF:
@@ -169,5 +201,5 @@ def rotating_from_problem(problem: QuadraticProblem, opts: dict) -> RotatingCLF:
                        opts["sigma"], opts["omega_eps"])
 
 
-__all__ = ["AdaptiveCLF", "ControlFailure", "Linear", "RotatingCLF", "nominal_control",
-           "rotating_from_problem", "safety_filter"]
+__all__ = ["AdaptiveCLF", "ControlFailure", "Linear", "RotatingCLF", "RotatingStep",
+           "nominal_control", "rotating_from_problem", "safety_filter"]

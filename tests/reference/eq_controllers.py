@@ -149,7 +149,9 @@ class RotatingCLF:
             [*(-q["ghD"]), -q["dhD"], 0.0],  # (CBF2) -(grad h_D' u + dh_D omega) <= beta h_D
         ])
         h_u = np.array([-self.alpha * q["V"], self.beta * q["h"], self.beta * q["hD"]])
-        res = solve_qp(P, np.zeros(4), G, h_u)
+        norms = np.linalg.norm(G, axis=1)  # the fix of shoal/equilibria/controllers.py
+        norms[norms == 0.0] = 1.0
+        res = solve_qp(P, np.zeros(4), G / norms[:, None], h_u / norms)
         if res.x is None:
             return np.zeros(2), self.omega_eps
         return res.x[:2], float(res.x[2])
