@@ -18,8 +18,10 @@ def test_analyze_json_shape_and_values():
     d = json.loads(r.stdout)
     assert set(d) == {"cbfs", "interior_equilibria", "warnings"}
     c = d["cbfs"][0]
-    assert set(c) == {"index", "boundary_equilibria", "nsd_intervals", "q0", "compatible"}
+    assert set(c) == {"index", "boundary_equilibria", "nsd_intervals", "q0", "compatible",
+                      "dropped_roots"}
     assert c["compatible"] is False and c["q0"] == pytest.approx(4.0)
+    assert c["dropped_roots"] == [] and d["warnings"] == []
     assert c["nsd_intervals"][0][0] == "-inf"
     stable = [e["x"] for e in c["boundary_equilibria"] if e["stable"]]
     assert stable == [pytest.approx([0.0, 4.5], abs=1e-6)]
@@ -42,6 +44,32 @@ def test_analyze_text_output():
     r = shoal("analyze", "problems/driftless_r3.toml")
     assert r.returncode == 0
     assert "8.1293" in r.stdout and "compatible = True" in r.stdout
+
+
+def _integrator_with_p(tmp_path, p):
+    f = tmp_path / "stiff.toml"
+    f.write_text(open("problems/integrator.toml").read().replace("p = 1.0", f"p = {p}"))
+    return f
+
+
+def test_a_dropped_root_makes_compatibility_unknown_and_is_a_warning(tmp_path):
+    """p = 1e7: the stable top equilibrium of the integrator example has lambda = 6.75e7,
+    beyond the root search; it used to vanish and the CBF to read as compatible."""
+    f = _integrator_with_p(tmp_path, "1.0e7")
+    r = shoal("analyze", str(f), "--json")
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    c = d["cbfs"][0]
+    assert c["compatible"] is None
+    assert [e["lambda"] for e in c["dropped_roots"]][0] == pytest.approx(6.75e7)
+    assert "beyond the searched range" in c["dropped_roots"][0]["reason"]
+    assert any("candidate root(s) of z(lambda) dropped" in w for w in d["warnings"])
+    text = shoal("analyze", str(f))
+    assert text.returncode == 0
+    assert "compatible = unknown (2 candidate root(s) dropped)" in text.stdout
+    assert "compatible = True" not in text.stdout
+    assert "warning: cbf 0: 2 candidate root(s) of z(lambda) dropped: lambda = 6.75e+07" \
+        in text.stdout
 
 
 @pytest.mark.parametrize("body,key", [

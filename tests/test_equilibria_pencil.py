@@ -1,10 +1,13 @@
 """Q-function analysis of the thesis' quadratic examples (acceptance facts 12, 15-17, 20)."""
 
+from dataclasses import replace
+
 import numpy as np
 import numpy.polynomial.polynomial as npoly
 import pytest
 
 from shoal.equilibria.analysis import analyse
+from shoal.equilibria.compatibility import is_compatible
 from shoal.equilibria.pencil import analyse_pencil, lti_pencil, polynomials
 from shoal.equilibria.problem_file import load_problem
 
@@ -106,3 +109,20 @@ def test_singular_input_matrix_gives_no_spurious_roots():
         nu = e.x - pen.x_i
         assert nu @ Hh @ nu == pytest.approx(1.0, abs=1e-8)
         assert np.allclose(pen.P(e.lam) @ nu, pen.w, atol=1e-8)
+
+
+def test_every_thesis_example_classifies_every_candidate_root():
+    for name in ("integrator", "driftless_r3", "lti_ex1", "lti_ex2", "rotating_522"):
+        for c in _analysis(name).cbfs:
+            assert c.q.dropped == [] and c.compatible is not None, name
+
+
+def test_a_root_beyond_the_search_is_reported_and_compatibility_is_unknown():
+    """The integrator example with p = 1e7: its stable equilibrium (0, 4.5) sits at
+    lambda = 6.75e7 (lambda scales with p for driftless problems), beyond ROOT_MAX."""
+    pr = load_problem("problems/integrator.toml").problem
+    c = analyse(replace(pr, p=1e7)).cbfs[0]
+    assert not any(p.stable for p in c.points)  # the stable one is what was dropped
+    assert c.q.dropped[0].lam == pytest.approx(6.75e7)
+    assert c.compatible is None
+    assert is_compatible(replace(pr, p=1e7), 0) is None

@@ -34,7 +34,8 @@ class CBFAnalysis:
     points: list[BoundaryPoint]
 
     @property
-    def compatible(self) -> bool:
+    def compatible(self) -> bool | None:
+        """Cor. 5.3.1.1 verdict; None (unknown) when a candidate root was dropped."""
         return self.q.compatible
 
 
@@ -98,7 +99,14 @@ def analyse(problem: QuadraticProblem) -> Analysis:
                                 f"inside the unsafe set of cbf {pt.inside_other}")
         if c.q.continua:
             warnings.append(f"cbf {c.index}: a continuum of boundary equilibria at lambda = "
-                            f"{c.q.continua}")
+                            f"{c.q.continua}; their stability is not classified")
+        if c.q.dropped:
+            warnings.append(f"cbf {c.index}: {len(c.q.dropped)} candidate root(s) of z(lambda) "
+                            "dropped: " + "; ".join(f"lambda = {d.lam:.6g} ({d.reason})"
+                                                    for d in c.q.dropped))
+        if c.compatible is None:
+            warnings.append(f"cbf {c.index}: compatibility unknown (Cor. 5.3.1.1 needs every "
+                            "boundary equilibrium classified)")
     interior, w = interior_equilibria(problem)
     for pt in interior:
         if pt.stable_thesis != pt.stable_exact:

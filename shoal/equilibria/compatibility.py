@@ -22,8 +22,10 @@ from shoal.equilibria.problem import QuadraticProblem
 SAFE_TOL = 1.8  # eps > 1 of Lemma 5.3.2 (the reference implementation's safe_tol)
 
 
-def is_compatible(problem: QuadraticProblem, i: int, H: np.ndarray | None = None) -> bool:
-    """Cor. 5.3.1.1: i-th compatible iff no root lambda_e >= 0 of z has S(lambda_e) NSD."""
+def is_compatible(problem: QuadraticProblem, i: int, H: np.ndarray | None = None
+                  ) -> bool | None:
+    """Cor. 5.3.1.1: i-th compatible iff no root lambda_e >= 0 of z has S(lambda_e) NSD;
+    None (unknown) when a candidate root was dropped (then never taken as compatible)."""
     prob = problem if H is None else problem.with_clf_hessian(H)
     return analyse_pencil(prob.pencil(i)).compatible
 
@@ -72,7 +74,7 @@ def monotonicity_margin(pen: Pencil) -> float:
 @dataclass(frozen=True)
 class CompatibleHessian:
     H: np.ndarray
-    compatible: bool  # Cor. 5.3.1.1 verdict for H
+    compatible: bool  # Cor. 5.3.1.1 says compatible for H (an unknown verdict is not)
     changed: bool  # False when the reference was already compatible
     clf_margin: float  # -lambda_max(H A + A' H) (>= 0 required; inf for driftless)
     barrier_margin: float  # (5.129) min q - eps on I cap [0, inf)
@@ -93,7 +95,7 @@ def compatible_hessian(problem: QuadraticProblem, i: int, eps: float = SAFE_TOL
                        ) -> CompatibleHessian:
     """(5.130) for CBF i; returns H_Vr itself when it is already i-th compatible."""
     H_r = problem.clf_hessian
-    if is_compatible(problem, i):
+    if is_compatible(problem, i) is True:
         return CompatibleHessian(H_r, True, False, *_margins(problem, i, H_r, eps))
     n = problem.n
     tril = np.tril_indices(n)
@@ -124,7 +126,7 @@ def compatible_hessian(problem: QuadraticProblem, i: int, eps: float = SAFE_TOL
                        options={"maxiter": 200, "ftol": 1e-9})
         H = hess(res.x)
         H = 0.5 * (H + H.T)
-        if np.all(constraints(res.x) >= -1e-6) and is_compatible(problem, i, H):
+        if np.all(constraints(res.x) >= -1e-6) and is_compatible(problem, i, H) is True:
             if best is None or cost(res.x) < cost(best):
                 best = res.x
     if best is None:

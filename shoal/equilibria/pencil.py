@@ -12,7 +12,7 @@ does not depend on the basis: congruence).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.polynomial.polynomial as npoly
@@ -193,6 +193,14 @@ class PencilEquilibrium:
 
 
 @dataclass(frozen=True)
+class DroppedRoot:
+    """A real root lambda >= 0 of z that was not turned into an equilibrium, and why."""
+
+    lam: float
+    reason: str
+
+
+@dataclass(frozen=True)
 class QAnalysis:
     pencil: Pencil
     polys: Polynomials
@@ -201,11 +209,18 @@ class QAnalysis:
     equilibria: list[PencilEquilibrium]
     nsd: list[tuple[float, float]]
     continua: list[float]  # pencil eigenvalues with a continuum of boundary equilibria
+    dropped: list[DroppedRoot] = field(default_factory=list)
 
     @property
-    def compatible(self) -> bool:
-        """Cor. 5.3.1.1: no root lambda_e >= 0 of z with S(lambda_e) NSD."""
-        return not any(e.stable for e in self.equilibria)
+    def compatible(self) -> bool | None:
+        """Cor. 5.3.1.1: False if some root lambda_e >= 0 of z has S(lambda_e) NSD; True if
+        none has and every candidate was classified; None (unknown) if a candidate root was
+        dropped or a continuum of equilibria was left unclassified."""
+        if any(e.stable for e in self.equilibria):
+            return False
+        if self.dropped or self.continua:
+            return None
+        return True
 
 
 def _equilibrium(pen: Pencil, lam: float, nu: np.ndarray) -> PencilEquilibrium:
@@ -240,22 +255,41 @@ def analyse_pencil(pen: Pencil) -> QAnalysis:
     ev = pencil_eigenvalues(pen)
     eqs: list[PencilEquilibrium] = []
     continua = []
+    cancelled = []  # eigenvalues whose pole-zero cancellation was resolved here
     for lam in ev[(np.abs(ev.imag) < 1e-9) & (ev.real >= 0)].real:
         found, continuum = degenerate_equilibria(pen, lam)
         eqs += found
         if continuum:
             continua.append(float(lam))
-    for lam in real_roots(polys.zero):
+        if found or continuum:
+            cancelled.append(float(lam))
+    dropped = []
+    for lam in real_roots(polys.zero, hi=np.inf):
         if ev.size and np.min(np.abs(ev - lam)) < 1e-8 * max(1.0, abs(lam)):
             continue  # common root with |P|: pole-zero cancellation, not an equilibrium
+        # a cancelled root is at least double (|P|^2 has a double root there), and a double
+        # root computed from coefficients with relative error TRIM_RTOL moves by about
+        # sqrt(TRIM_RTOL): that close to a resolved cancellation it is that cancellation
+        if any(abs(lam - c) < np.sqrt(TRIM_RTOL) * max(1.0, c) for c in cancelled):
+            continue
+        if lam >= ROOT_MAX:
+            dropped.append(DroppedRoot(float(lam), f"lambda beyond the searched range "
+                                                   f"[0, {ROOT_MAX:g})"))
+            continue
         P = pen.P(lam)
-        if np.linalg.cond(P) > 1e12:
+        cond = np.linalg.cond(P)
+        if cond > 1e12:
+            dropped.append(DroppedRoot(float(lam), f"P(lambda) ill-conditioned "
+                                                   f"(cond {cond:.3g} > 1e12)"))
             continue
         nu = np.linalg.solve(P, pen.w)
-        if abs(nu @ pen.H_h @ nu - 1.0) > 1e-6:
-            continue  # inaccurate root
+        q = float(nu @ pen.H_h @ nu)
+        if abs(q - 1.0) > 1e-6:
+            dropped.append(DroppedRoot(float(lam), f"inaccurate root: q(lambda) = {q:.9g}, "
+                                                   "not 1"))
+            continue
         eqs.append(_equilibrium(pen, lam, nu))
     eqs.sort(key=lambda e: e.lam)
     d0 = pen.x0 - pen.x_i  # Lemma 5.3.1 (i): nu(0) = x0 - x_i
     q0 = float(d0 @ pen.H_h @ d0)
-    return QAnalysis(pen, polys, ev, q0, eqs, nsd_intervals(pen), continua)
+    return QAnalysis(pen, polys, ev, q0, eqs, nsd_intervals(pen), continua, dropped)

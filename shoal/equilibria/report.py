@@ -27,6 +27,7 @@ def cbf_dict(c: CBFAnalysis) -> dict[str, Any]:
         "nsd_intervals": [[_num(a), _num(b)] for a, b in c.q.nsd],
         "q0": float(c.q.q0),
         "compatible": c.compatible,
+        "dropped_roots": [{"lambda": float(d.lam), "reason": d.reason} for d in c.q.dropped],
     }
 
 
@@ -54,10 +55,18 @@ def _fmt_x(x: list[float]) -> str:
     return "(" + ", ".join(f"{v:.4f}" for v in x) + ")"
 
 
+def _fmt_compatible(c: dict[str, Any]) -> str:
+    if c["compatible"] is not None:
+        return str(c["compatible"])
+    n = len(c["dropped_roots"])
+    return f"unknown ({n} candidate root(s) dropped)" if n else "unknown"
+
+
 def analysis_text(d: dict[str, Any]) -> str:
     lines = []
     for c in d["cbfs"]:
-        lines.append(f"cbf {c['index']}: q(0) = {c['q0']:.4f}, compatible = {c['compatible']}")
+        lines.append(f"cbf {c['index']}: q(0) = {c['q0']:.4f}, "
+                     f"compatible = {_fmt_compatible(c)}")
         lines.append("  NSD intervals of S: " + ", ".join(
             f"({_fmt_end(a)}, {_fmt_end(b)})" for a, b in c["nsd_intervals"]))
         lines.append(f"  {'lambda':>12}  {'x':<34} {'stable':>6} {'thesis':>6} {'exact':>6}")
@@ -69,7 +78,7 @@ def analysis_text(d: dict[str, Any]) -> str:
             lines.append("  compatible Hessian (5.130): " + "; ".join(
                 " ".join(f"{v:.4f}" for v in row) for row in H))
             ca = c["compatible_analysis"]
-            lines.append(f"    its analysis: compatible = {ca['compatible']}, equilibria: " +
+            lines.append(f"    its analysis: compatible = {_fmt_compatible(ca)}, equilibria: " +
                          ", ".join(f"lambda {e['lambda']:.4f} {_fmt_x(e['x'])} "
                                    f"{'stable' if e['stable'] else 'unstable'}"
                                    for e in ca["boundary_equilibria"]))
