@@ -14,8 +14,9 @@ from typing import Any
 
 import numpy as np
 
-CAMPAIGN_KEYS = ("runs", "violations", "min_clearance_m", "crashes_unexpected", "restarts",
-                 "rejoin_time_s_max", "deadlocks", "malformed_dropped")
+CAMPAIGN_KEYS = ("runs", "violations", "violations_unchecked_runs", "min_clearance_m",
+                 "crashes_unexpected", "restarts", "rejoin_time_s_max", "deadlocks",
+                 "malformed_dropped")
 
 
 def plan_run(seed: int, vehicle_ids: list[int], duration: float) -> list[str]:
@@ -114,9 +115,11 @@ def fold(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
     rejoins = [x for r in rows for x in r.get("rejoin_time_s", [])]
     clear = values("min_clearance_m")
+    checked = values("violations")  # runs with the world's exact check (others: unknown)
     return {
         "runs": len(rows),
-        "violations": int(sum(values("violations"))),
+        "violations": int(sum(checked)) if checked else None,
+        "violations_unchecked_runs": len(rows) - len(checked),
         "min_clearance_m": min(clear) if clear else None,
         "crashes_unexpected": sum(1 for r in rows if r["crash_unexpected"]),
         "restarts": int(sum(values("restarts"))),
@@ -125,6 +128,30 @@ def fold(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "malformed_dropped": int(sum(values("malformed_dropped"))),
         "coordination_recovery_s_max": _worst_recovery(rows),
     }
+
+
+def _cell(value: Any, fmt: str = "") -> str:
+    """A table cell: `n/a` for a value nobody measured (null in campaign.json)."""
+    return "n/a" if value is None else format(value, fmt)
+
+
+TABLE_HEADER = (f"{'run':>4} {'seed':>5} {'exit':>4} {'viol':>5} {'clear_m':>8} {'restarts':>8} "
+                f"{'rejoin_s':>8} {'malformed':>9} {'coord_s':>7}")
+
+
+def table_row(i: int, seed: int, row: dict[str, Any]) -> str:
+    """One run's line of the `shoal faults` table (TABLE_HEADER)."""
+    rj = max(row["rejoin_time_s"]) if row["rejoin_time_s"] else None
+    coord = (row.get("coordination_recovery_s") or {}).get("settled_s")
+    return (f"{i:>4} {seed:>5} {row['exit_code']!s:>4} {_cell(row['violations']):>5} "
+            f"{_cell(row['min_clearance_m'], '.3f'):>8} {row['restarts']:>8} "
+            f"{_cell(rj, '.2f'):>8} {row['malformed_dropped']:>9} {_cell(coord, '.1f'):>7}")
+
+
+def totals_line(result: dict[str, Any]) -> str:
+    """The campaign's `key=value` line: every CAMPAIGN_KEYS entry, `n/a` where null."""
+    return " ".join(f"{k}={_cell(result[k])}"
+                    for k in (*CAMPAIGN_KEYS, "coordination_recovery_s_max"))
 
 
 def _worst_recovery(rows: list[dict[str, Any]]) -> float | None:

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from shoal.campaign import CAMPAIGN_KEYS, fold, plan_run, recovery_times
+from shoal.campaign import CAMPAIGN_KEYS, fold, plan_run, recovery_times, table_row, totals_line
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -37,9 +37,25 @@ def test_fold_sums_counts_and_takes_the_worst_of_each_run():
                                                            "stays_below_s": 90.0})]
     out = fold(rows)
     assert out["runs"] == 3 and out["violations"] == 2 and out["min_clearance_m"] == 0.3
+    assert out["violations_unchecked_runs"] == 1
     assert out["crashes_unexpected"] == 1 and out["deadlocks"] == 1
     assert out["restarts"] == 6 and out["rejoin_time_s_max"] == 1.5
     assert out["malformed_dropped"] == 5 and out["coordination_recovery_s_max"] == 30.0
+
+
+def test_a_campaign_without_the_exact_check_reports_no_violation_count():
+    """Runs without the world's exact check have violations null: the campaign says null
+    (table: n/a), not 0."""
+    rows = [_row(exit_code=0, violations=None, min_clearance_m=None) for _ in range(3)]
+    out = fold(rows)
+    assert out["violations"] is None and out["violations_unchecked_runs"] == 3
+    assert out["min_clearance_m"] is None
+    line = table_row(0, 5, rows[0]).split()
+    assert line[3] == "n/a" and line[4] == "n/a"  # viol, clear_m
+    assert "violations=n/a" in totals_line(out).split()
+    assert "violations_unchecked_runs=3" in totals_line(out).split()
+    checked = fold([_row(exit_code=0), _row(exit_code=0, violations=None)])
+    assert checked["violations"] == 0 and checked["violations_unchecked_runs"] == 1
 
 
 def test_a_run_whose_coordination_never_recovers_counts_its_whole_remainder():
@@ -75,6 +91,8 @@ def test_a_short_campaign_through_real_processes_writes_every_key(tmp_path):
     camp = json.loads((out / "campaign.json").read_text())
     assert set(CAMPAIGN_KEYS) <= set(camp) and len(camp["per_run"]) == camp["runs"] == 2
     assert camp["crashes_unexpected"] == 0 and camp["deadlocks"] == 0
+    assert camp["violations"] is None and camp["violations_unchecked_runs"] == 2  # no check
+    assert "violations=n/a" in proc.stdout.split()
     assert camp["restarts"] == 4  # one agent and the supervisor, each run
     assert camp["rejoin_time_s_max"] is not None and camp["rejoin_time_s_max"] <= 2.0
     for row in camp["per_run"]:

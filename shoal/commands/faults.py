@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from shoal import scenario as scenario_mod
-from shoal.campaign import CAMPAIGN_KEYS, fold, plan_run, run_result
+from shoal.campaign import TABLE_HEADER, fold, plan_run, run_result, table_row, totals_line
 from shoal.errors import ShoalError
 from shoal.launcher import Launcher, RunOptions
 
@@ -35,8 +35,7 @@ def _run(args: argparse.Namespace) -> int:
     out = args.out or Path("runs") / f"faults-{sc['name']}"
     out.mkdir(parents=True, exist_ok=True)
     rows = []
-    print(f"{'run':>4} {'seed':>5} {'exit':>4} {'viol':>5} {'clear_m':>8} {'restarts':>8} "
-          f"{'rejoin_s':>8} {'malformed':>9} {'coord_s':>7}", flush=True)
+    print(TABLE_HEADER, flush=True)
     for i in range(args.runs):
         seed = args.seed + i
         run_dir = out / f"run-{i:03d}"
@@ -55,15 +54,9 @@ def _run(args: argparse.Namespace) -> int:
         row = run_result(run_dir, code, error)
         row["deadlock"] = code == 0 and row["sim_time_s"] + 1e-6 < duration
         rows.append(row)
-        rj = max(row["rejoin_time_s"]) if row["rejoin_time_s"] else float("nan")
-        clr = row["min_clearance_m"] if row["min_clearance_m"] is not None else float("nan")
-        rec = row.get("coordination_recovery_s") or {}
-        coord = rec.get("settled_s")
-        print(f"{i:>4} {seed:>5} {code!s:>4} {row['violations']!s:>5} {clr:>8.3f} "
-              f"{row['restarts']:>8} {rj:>8.2f} {row['malformed_dropped']:>9} "
-              f"{coord if coord is not None else float('nan'):>7.1f}", flush=True)
+        print(table_row(i, seed, row), flush=True)
     result = fold(rows)
     (out / "campaign.json").write_text(json.dumps({**result, "per_run": rows}, indent=1))
-    print(" ".join(f"{k}={result[k]}" for k in (*CAMPAIGN_KEYS, "coordination_recovery_s_max")))
+    print(totals_line(result))
     print(f"campaign: {out / 'campaign.json'}")
     return 0
