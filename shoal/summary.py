@@ -79,6 +79,7 @@ def basic(d: RunData) -> dict[str, Any]:
 def timing(d: RunData) -> dict[str, Any]:
     """Deadlines and bounded waits: what the world's loop and every process counted."""
     waits = {name: dict(st.get("wait_timeouts", {})) for name, st in sorted(d.stats.items())}
+    waits["launcher"] = launcher_wait_timeouts(d)
     deadline = d.world.get("deadline")
     rss = {name: st["max_rss_mb"] for name, st in sorted(d.stats.items()) if "max_rss_mb" in st}
     return {"lockstep": {"wait_timeouts": {k: v for k, v in waits.items() if v},
@@ -140,7 +141,11 @@ def qp(d: RunData) -> dict[str, Any]:
 
 
 from shoal.summary_cpf import cpf  # noqa: E402  (issue 8)
-from shoal.summary_faults import fault_summary, merge_incarnations  # noqa: E402  (issue 6)
+from shoal.summary_faults import (  # noqa: E402  (issue 6)
+    fault_summary,
+    launcher_wait_timeouts,
+    merge_incarnations,
+)
 from shoal.summary_mpf import coordination, links, mpf_vehicles  # noqa: E402  (issue 7)
 from shoal.summary_safety import goals, safety  # noqa: E402  (issue 3)
 

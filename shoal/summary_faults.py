@@ -1,5 +1,6 @@
 """Summary keys of fault runs (docs/summary.md, "Faults and restarts"): `faults`, `restarts`,
-`rejoin_time_s`, and the merging of restarted processes' files (<name>@<n>) into one series."""
+`rejoin_time_s`, the launcher's restart waits that timed out (`lockstep.wait_timeouts`), and the
+merging of restarted processes' files (<name>@<n>) into one series."""
 
 from __future__ import annotations
 
@@ -21,6 +22,18 @@ def merge_incarnations(series: dict[str, dict[str, np.ndarray]]) -> None:
         old = series[base]
         series[base] = {k: np.concatenate([old[k], part[k]]) for k in old
                         if k in part and old[k].shape[1:] == part[k].shape[1:]}
+
+
+def launcher_wait_timeouts(d: Any) -> dict[str, int]:
+    """The launcher's bounded waits that timed out, from faults.json: `restart_up`, each
+    RESTART_UP_TIMEOUT_S wait for a restarted process's token that expired (the launcher then
+    restarted it again, `up_retry`, or resumed the clock without it, `up_timeout`)."""
+    path = d.run_dir / "faults.json"
+    if not path.exists():
+        return {}
+    log = json.loads(path.read_text()).get("log", [])
+    n = sum(1 for e in log if e.get("action") in ("up_retry", "up_timeout"))
+    return {"restart_up": n} if n else {}
 
 
 def fault_summary(d: Any) -> dict[str, Any]:
