@@ -79,7 +79,7 @@ def basic(d: RunData) -> dict[str, Any]:
 def timing(d: RunData) -> dict[str, Any]:
     """Deadlines and bounded waits: what the world's loop and every process counted."""
     waits = {name: dict(st.get("wait_timeouts", {})) for name, st in sorted(d.stats.items())}
-    waits["launcher"] = launcher_wait_timeouts(d)
+    waits["launcher"] = {**waits.get("launcher", {}), **launcher_wait_timeouts(d)}
     deadline = d.world.get("deadline")
     rss = {name: st["max_rss_mb"] for name, st in sorted(d.stats.items()) if "max_rss_mb" in st}
     return {"lockstep": {"wait_timeouts": {k: v for k, v in waits.items() if v},
