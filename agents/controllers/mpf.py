@@ -8,6 +8,7 @@ turning override and the actuator saturation of sec. 3.3. Parameters: docs/mpf.m
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -16,18 +17,18 @@ from agents.controller import ControlOutput, Observation, param
 from agents.controllers import controller_params
 from shoal.control.cmpf import (
     consensus_from_messages,
-    error_correction,
+    error_correction_xy,
     neighbour_set,
     path_variable_rate,
-    rotation_correction,
+    rotation_correction_xy,
 )
 from shoal.control.mpf import (
-    mpf_error,
-    rmpf_law,
-    saturate,
-    total_disturbance,
-    turning_override,
-    virtual_point,
+    mpf_error_xy,
+    rmpf_law_xy,
+    saturate_xy,
+    total_disturbance_xy,
+    turning_override_xy,
+    virtual_point_xy,
 )
 from shoal.control.observers import ObserverGains, ObserverState, observer_step
 from shoal.control.target_kf import TargetKF, TargetKFConfig
@@ -84,6 +85,8 @@ class MovingPathFollowing:
         self.kf = TargetKF(kf, np.asarray(prior, float) if _is_pose(prior) else None)
         self.do: ObserverState | None = None
         self.u_prev = np.zeros(2)
+        self._eps_x, self._eps_y = float(self.eps[0]), float(self.eps[1])
+        self._kp = tuple(float(k) for k in self.kp.ravel())  # (K11, K12, K21, K22)
 
     def _check(self, pk: str, kf: TargetKFConfig, rise: float, rise_h: float) -> None:
         if self.eps[0] == 0:
@@ -114,48 +117,52 @@ class MovingPathFollowing:
         raise ScenarioError(key, "expected \"all\" or a list of [id, id] edges")
 
     def step(self, obs: Observation) -> ControlOutput:
-        pose = np.asarray(obs.pose, float)
+        # plain floats throughout: numpy costs more than the math on 2-vectors
+        x, y, psi = np.asarray(obs.pose, float).tolist()
         # Target estimate: KF (3.28) predicted every step, updated on a new report.
         self.kf.predict(obs.dt)
         if obs.target is not None and obs.new_target:
             self.kf.update(obs.target.pose, obs.target.t_rx, obs.target.seq)
-        tgt = self.kf.estimate(obs.t)
-        psi, psi_t = float(pose[2]), float(tgt.pose[2])
+        tx, ty, psi_t, tvx, tvy, omega_t, fixed = self.kf.estimate_xy(obs.t)
         # Virtual point (3.1) and MPF error (3.3).
-        p_d_t = self.path.point(self.gamma)
-        grad_t = self.path.tangent(self.gamma)
-        e = mpf_error(pose, self.eps, virtual_point(tgt.pose[:2], psi_t, p_d_t))
+        pdx, pdy = self.path.point(self.gamma).tolist()
+        gx, gy = self.path.tangent(self.gamma).tolist()
+        vx, vy = virtual_point_xy(tx, ty, psi_t, pdx, pdy)
+        e_x, e_y = mpf_error_xy(x, y, psi, self._eps_x, self._eps_y, vx, vy)
         # Path variable dynamics (3.4)-(3.5), (3.20)-(3.23).
-        g_e = error_correction(e, psi, psi_t, grad_t, self.k_e)
-        g_omega = rotation_correction(p_d_t, grad_t, tgt.omega)
+        g_e = error_correction_xy(e_x, e_y, psi, psi_t, gx, gy, self.k_e)
+        g_omega = rotation_correction_xy(pdx, pdy, gx, gy, omega_t)
         msgs = {j: (n.gamma, n.t) for j, n in obs.neighbours.items()}
         v_r = consensus_from_messages(self.id, self.gamma, obs.t, msgs, self.topology,
                                       self.k_c, self.v_d)
         gamma_dot = path_variable_rate(self.v_d, v_r, g_e, g_omega)
         # Disturbance estimate of the DO (3.14)-(3.15), in the body frame (3.16).
         d_hat_body = None
+        d_v, d_w = (0.0, 0.0), 0.0
         if self.observer:
             if self.do is None:
-                self.do = ObserverState.start(pose)
-            d_hat_body = total_disturbance(psi, self.eps, self.do.d_v_hat, self.do.d_omega_hat)
-        u_law, w = rmpf_law(e, psi, psi_t, p_d_t, grad_t, gamma_dot, tgt.v, tgt.omega, self.kp,
-                            self.eps, self.rho, self.eps_w, d_hat_body)
-        override = self.use_override and u_law[0] < 0
-        u = turning_override(e, self.eps, self.v_c, self.omega_c) if override else u_law
-        u = saturate(u, self.v_min, self.v_max, self.omega_max)
-        d_v = self.do.d_v_hat if self.do is not None else np.zeros(2)
-        d_w = self.do.d_omega_hat if self.do is not None else 0.0
-        values = {"mpf_error": float(np.hypot(*e)), "e_x": float(e[0]), "e_y": float(e[1]),
-                  "w_x": float(w[0]), "w_y": float(w[1]), "d_hat_x": float(d_v[0]),
-                  "d_hat_y": float(d_v[1]), "d_hat_omega": float(d_w), "v_r": v_r, "g_e": g_e,
-                  "g_omega": g_omega, "override": float(override),
-                  "target_fixed": float(tgt.fixed), "target_est_x": float(tgt.pose[0]),
-                  "target_est_y": float(tgt.pose[1]), "target_est_vx": float(tgt.v[0]),
-                  "target_est_vy": float(tgt.v[1]), "target_est_omega": tgt.omega,
-                  "v_law": float(u_law[0]), "omega_law": float(u_law[1])}
+                self.do = ObserverState.start(np.array([x, y, psi]))
+            d_v, d_w = self.do.d_v_hat.tolist(), self.do.d_omega_hat
+            d_hat_body = total_disturbance_xy(psi, self._eps_x, self._eps_y, d_v[0], d_v[1],
+                                              d_w)
+        v_law, w_law, w_x, w_y = rmpf_law_xy(e_x, e_y, psi, psi_t, pdx, pdy, gx, gy,
+                                             gamma_dot, tvx, tvy, omega_t, self._kp,
+                                             self._eps_x, self._eps_y, self.rho, self.eps_w,
+                                             d_hat_body)
+        override = self.use_override and v_law < 0
+        v, w = turning_override_xy(e_y, self._eps_y, self.v_c, self.omega_c) if override \
+            else (v_law, w_law)
+        u = np.array(saturate_xy(v, w, self.v_min, self.v_max, self.omega_max))
+        values = {"mpf_error": math.hypot(e_x, e_y), "e_x": e_x, "e_y": e_y,
+                  "w_x": w_x, "w_y": w_y, "d_hat_x": float(d_v[0]), "d_hat_y": float(d_v[1]),
+                  "d_hat_omega": float(d_w), "v_r": v_r, "g_e": g_e, "g_omega": g_omega,
+                  "override": float(override), "target_fixed": float(fixed),
+                  "target_est_x": tx, "target_est_y": ty, "target_est_vx": tvx,
+                  "target_est_vy": tvy, "target_est_omega": omega_t,
+                  "v_law": v_law, "omega_law": w_law}
         out = ControlOutput(u=u, gamma=self.gamma, gamma_dot=gamma_dot, values=values)
         if self.do is not None:
-            self.do = observer_step(self.do, pose, u, self.gains, obs.dt)
+            self.do = observer_step(self.do, (x, y, psi), u, self.gains, obs.dt)
         self.gamma += gamma_dot * obs.dt
         self.u_prev = u
         return out

@@ -13,6 +13,7 @@ applied command of step k advancing the state from t_k to t_k+1 (stable for dt <
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,7 +23,7 @@ RISE_FACTOR = 3.358  # 10-90% rise time of a critically damped 2nd-order system,
 
 def wrap(angle: float) -> float:
     """Wrap to [-pi, pi)."""
-    return float((angle + np.pi) % (2 * np.pi) - np.pi)
+    return (float(angle) + math.pi) % (2 * math.pi) - math.pi
 
 
 def critically_damped_gains(rise_time: float) -> tuple[float, float]:
@@ -61,11 +62,15 @@ class ObserverState:
 def observer_step(s: ObserverState, pose: np.ndarray, u: np.ndarray, g: ObserverGains,
                   dt: float) -> ObserverState:
     """One explicit Euler step of (3.14)-(3.15) from the measured pose and the applied u."""
-    e_p = pose[:2] - s.p_hat
-    e_psi = wrap(pose[2] - s.psi_hat)  # heading residual wrapped
-    v_body = np.array([np.cos(pose[2]), np.sin(pose[2])]) * u[0]
-    p_hat = s.p_hat + dt * (v_body + s.d_v_hat + g.k1 * e_p)  # (3.14)
-    d_v_hat = s.d_v_hat + dt * g.k2 * e_p  # (3.14)
-    psi_hat = wrap(s.psi_hat + dt * (u[1] + s.d_omega_hat + g.kw1 * e_psi))  # (3.15)
+    x, y, psi = float(pose[0]), float(pose[1]), float(pose[2])
+    v, omega = float(u[0]), float(u[1])
+    px, py = float(s.p_hat[0]), float(s.p_hat[1])
+    dvx, dvy = float(s.d_v_hat[0]), float(s.d_v_hat[1])
+    ex, ey = x - px, y - py
+    e_psi = wrap(psi - s.psi_hat)  # heading residual wrapped
+    p_hat = np.array([px + dt * (math.cos(psi) * v + dvx + g.k1 * ex),  # (3.14)
+                      py + dt * (math.sin(psi) * v + dvy + g.k1 * ey)])
+    d_v_hat = np.array([dvx + dt * g.k2 * ex, dvy + dt * g.k2 * ey])  # (3.14)
+    psi_hat = wrap(s.psi_hat + dt * (omega + s.d_omega_hat + g.kw1 * e_psi))  # (3.15)
     d_omega_hat = s.d_omega_hat + dt * g.kw2 * e_psi  # (3.15)
     return ObserverState(p_hat, d_v_hat, psi_hat, d_omega_hat)

@@ -94,9 +94,14 @@ class TargetKF:
 
     def estimate(self, t: float) -> TargetEstimate:
         """Current estimate. While fixed, the pose is frozen where it was when reports stopped."""
-        stale = self.last_rx is None or t - self.last_rx > self.cfg.timeout
-        x = self.kf.x[:, 0]
-        if stale:
-            return TargetEstimate(self._hold.copy(), np.zeros(2), 0.0, True)
-        self._hold = x[:3].copy()
-        return TargetEstimate(x[:3].copy(), x[3:5].copy(), float(x[5]), False)
+        x, y, psi, vx, vy, omega, fixed = self.estimate_xy(t)
+        return TargetEstimate(np.array([x, y, psi]), np.array([vx, vy]), omega, fixed)
+
+    def estimate_xy(self, t: float) -> tuple[float, float, float, float, float, float, bool]:
+        """`estimate` in plain floats: (x, y, psi, vx, vy, omega, fixed)."""
+        if self.last_rx is None or t - self.last_rx > self.cfg.timeout:
+            x, y, psi = self._hold.tolist()
+            return x, y, psi, 0.0, 0.0, 0.0, True
+        x, y, psi, vx, vy, omega = self.kf.x[:, 0].tolist()
+        self._hold = np.array([x, y, psi])
+        return x, y, psi, vx, vy, omega, False
