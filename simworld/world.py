@@ -6,10 +6,12 @@ reports due, the detections), wait until every live agent has published its Comm
 one control period with RK4 at the physics rate, repeat. Realtime: publish tick k at wall time
 k dt, take the Commands that arrive by (k + 1) dt, hold the older one of a vehicle that missed.
 
-After each tick's commands are in (lockstep) or its deadline passed (realtime) the world puts
+After each tick's commands are in (lockstep) or its deadline passed (realtime) the world closes
 one TickRecord: the tick's Clock and every Command it received since the last record, as the
 original bytes, so the recorder and the supervisor get one message per tick, not one per
-vehicle. A progress Clock (no measurements) goes to the launcher at most every PROGRESS_S.
+vehicle. The record and the exact safety check of the substeps are put/done right after the
+next Clock went out (`bookkeeping`), while the agents compute: the tick does not wait for
+them. A progress Clock (no measurements) goes to the launcher at most every PROGRESS_S.
 
 Failsafe for a vehicle whose commands stop: hold its last command for world.failsafe_hold_s of
 sim time, then command zero (stop). Every failsafe start is reported as an Event.
@@ -118,6 +120,8 @@ class World:
         self.record_keys: list[str] = []
         self.record_payloads: list[bytes] = []
         self.next_progress = 0.0  # wall time of the next progress Clock
+        self.record_ready: TickRecord | None = None  # closed, put after the next Clock
+        self.to_check: list[tuple[float, np.ndarray]] = []  # (t, true poses) per substep
 
     # --- handlers (on the main loop): decode already done by Node ---
     def on_cmd(self, key: str, msg: Command) -> None:
@@ -221,11 +225,14 @@ class World:
             self.node.publish(keys.progress, Clock(tick=clock.tick, t=clock.t, dt=clock.dt,
                                                    paused=clock.paused, final=clock.final))
 
-    def publish_record(self, k: int, t: float) -> None:
-        """The TickRecord of what went out and came in since the last one."""
+    def close_record(self, k: int, t: float) -> None:
+        """The TickRecord of what went out and came in since the last one, put by the next
+        `bookkeeping` (after the next Clock)."""
         if self.record_keys:
-            self.node.publish(self.node.keys.record, TickRecord(
-                tick=k, t=t, keys=self.record_keys, payloads=self.record_payloads))
+            if self.record_ready is not None:
+                self.node.publish(self.node.keys.record, self.record_ready)
+            self.record_ready = TickRecord(tick=k, t=t, keys=self.record_keys,
+                                           payloads=self.record_payloads)
             self.record_keys, self.record_payloads = [], []
 
     def apply_commands(self, t: float) -> None:
@@ -253,6 +260,8 @@ class World:
             self.u[self.n + j] = target.command(self.x[self.n + j, :3])
 
     def integrate(self, t: float) -> None:
+        """One control period of RK4 substeps; each substep's true poses wait in
+        `self.to_check` for the safety check, which runs once the next Clock is out."""
         h = self.dt / self.substeps
         u_sat = self.model.saturate(self.u)
         d_v, d_omega = self.d_v, self.d_omega
@@ -261,15 +270,25 @@ class World:
                 self.gusts = self.gust.step(self.gusts, h)
                 d_v[:self.n] = self.current + self.gusts
             self.x = self.model.step(self.x, u_sat, d_v, d_omega, h)
-            self.check_safety(t + (s + 1) * h)
+            self.to_check.append((t + (s + 1) * h, self.x[:self.n, :3].copy()))
 
-    def check_safety(self, t: float) -> None:
+    def bookkeeping(self) -> None:
+        """What the next tick does not wait for, done while the agents compute it: the
+        previous tick's TickRecord and the safety check of its substeps."""
+        if self.record_ready is not None:
+            self.node.publish(self.node.keys.record, self.record_ready)
+            self.record_ready = None
+        for t, poses in self.to_check:
+            self.check_safety(t, poses)
+        self.to_check.clear()
+
+    def check_safety(self, t: float, poses: np.ndarray) -> None:
         if self.n > 1:
-            p = self.x[:self.n, :2]
+            p = poses[:, :2]
             diff = p[self._pair_i] - p[self._pair_j]
             self.min_sep = min(self.min_sep, float(np.sqrt((diff * diff).sum(axis=1).min())))
         if self.monitor is not None:
-            self.monitor.check(t, self.x[:self.n, :3], obstacle_poses(self.obstacles, t))
+            self.monitor.check(t, poses, obstacle_poses(self.obstacles, t))
 
     # --- main loop ---
     def run_loop(self) -> None:
@@ -288,9 +307,10 @@ class World:
                 break
             if realtime and time.monotonic() - (wall0 + k * self.dt) > self.dt:
                 self.deadline.overruns += 1  # the world itself is a period behind the wall
+            self.publish_tick(k, t)
             self.log.append(t=t, pose=self.x[:, :3].ravel().copy(),
                             vel=self.x[:, 3:5].ravel().copy())
-            self.publish_tick(k, t)
+            self.bookkeeping()
             if k == self.ticks and realtime:
                 break
             if realtime:  # take the commands that arrive by the tick's wall deadline, also
@@ -302,7 +322,7 @@ class World:
                 self.timeouts += 1
                 self.node.wait_timeouts["commands"] += 1
                 self.unresponsive |= self._live_agents() - set(self.cmds)
-            self.publish_record(k, t)
+            self.close_record(k, t)
             if k == self.ticks or stop.is_set():  # the last tick is answered (and
                 break  # logged) too, not integrated; a stop request is not a silent vehicle
             self.apply_commands(t)
@@ -311,7 +331,8 @@ class World:
         self.loop_wall_s = time.monotonic() - wall0
         t_end = min(k, self.ticks) * self.dt
         self.publish_clock(Clock(tick=max(self.tick, 0), t=t_end, dt=self.dt, final=True))
-        self.publish_record(max(self.tick, 0), t_end)
+        self.close_record(max(self.tick, 0), t_end)
+        self.bookkeeping()
 
     def hold(self, k: int) -> float:
         """While paused: re-publish the last Clock with paused=True every PAUSED_CLOCK_S (wall),
@@ -321,7 +342,8 @@ class World:
         last = max(k - 1, 0)
         while self.paused and not self.node.stop.is_set():
             self.publish_clock(Clock(tick=last, t=last * self.dt, dt=self.dt, paused=True))
-            self.publish_record(last, last * self.dt)
+            self.close_record(last, last * self.dt)
+            self.bookkeeping()
             self.node.run_until(lambda: not self.paused, PAUSED_CLOCK_S)
         return time.monotonic() - held0
 
