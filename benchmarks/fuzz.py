@@ -40,7 +40,8 @@ def main() -> int:
             info = run_info(out)
             sc = load(ROOT / "scenarios" / "default.toml")
             keys = Keys(info["run_id"])
-            targets = fleet_targets(keys, [v["id"] for v in sc["vehicles"]], path_listeners(sc))
+            targets = fleet_targets(keys, [v["id"] for v in sc["vehicles"]], path_listeners(sc),
+                                    bool(sc["priorities"]))
             bus = ZenohBus(ZenohOptions(connect=[info["endpoint"]]))
             ticks: list[int] = []
             bus.subscribe(keys.clock, clock_ticks(ticks))

@@ -129,14 +129,18 @@ class Target:
     ident: int = 1
 
 
-def fleet_targets(keys: Keys, vehicle_ids: list[int],
-                  path_listeners: int | None = None) -> list[Target]:
+def fleet_targets(keys: Keys, vehicle_ids: list[int], path_listeners: int | None = None,
+                  priorities: bool = False) -> list[Target]:
     """Every key the world, agents and supervisor subscribe to (docs/protocol.md);
-    path_listeners: the agents whose controller hears every PathInfo (default all)."""
+    path_listeners: the agents whose controller hears every PathInfo (default all);
+    priorities: the scenario's `priorities` gate (the supervisor reads the world's TickRecord,
+    else its progress Clock)."""
     n = len(vehicle_ids)
     listeners = n if path_listeners is None else path_listeners
     out = [Target(keys.clock, Clock, n), Target(keys.control, FleetControl, 1),
-           Target(keys.priorities, Priorities, n), Target(keys.record, TickRecord, 1)]
+           Target(keys.priorities, Priorities, n),
+           Target(keys.record if priorities else keys.progress,
+                  TickRecord if priorities else Clock, 1)]
     for v in vehicle_ids:  # a Command is decoded by the world (the supervisor reads the
         # valid ones the world forwards in its TickRecord)
         out += [Target(keys.cmd(v), Command, 1, v),

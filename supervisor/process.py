@@ -5,13 +5,16 @@ Desired priorities come from the scenario (vehicle `priority`, default its id). 
 (Command.diag.active / active_gamma) by the consistency graph (4.35) and Algorithm 1; it is
 published at supervisor.rate (sim time) and at once when it changes. The reports come in the
 world's TickRecord (one message per tick carrying every Command), not from each vehicle.
+Without `priorities` the vector is the desired one for good: the supervisor then follows the
+world's progress Clock (a few per wall second) instead of every tick and re-publishes it at
+supervisor.rate of sim time, at most at that pace.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from proto import Command, Diagnostics, Event, Priorities, TickRecord, key_class
+from proto import Clock, Command, Diagnostics, Event, Priorities, TickRecord, key_class
 from shoal.node import Node
 from supervisor.priority import consistency_graph, consistent_priorities
 
@@ -42,6 +45,11 @@ class Supervisor:
                 msg = self.node.receive(item_key, payload, Command)
                 if msg is not None:
                     self.on_cmd(item_key, msg)
+
+    def on_progress(self, key: str, clock: Clock) -> None:
+        """No consistency to keep: publish the desired vector when due."""
+        if not clock.final and clock.t + 1e-9 >= self.next_t:
+            self.update(clock.t)
 
     def on_cmd(self, key: str, msg: Command) -> None:
         if msg.diag is not None:
@@ -94,7 +102,10 @@ class Supervisor:
 
 def subscribe(node: Node, sup: Supervisor) -> None:
     """Every subscription of the supervisor; the handlers run on the main loop."""
-    node.subscribe(node.keys.record, TickRecord, sup.on_record)
+    if sup.gate:
+        node.subscribe(node.keys.record, TickRecord, sup.on_record)
+    else:
+        node.subscribe(node.keys.progress, Clock, sup.on_progress)
     node.watch_alive(node.keys.alive_all, sup.on_alive)
 
 

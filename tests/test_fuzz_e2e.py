@@ -21,7 +21,8 @@ def test_live_fuzzing_of_every_key_is_counted_and_harmless(tmp_path):
         info = run_info(out)
         sc = load(SCENARIOS / "default.toml")
         keys = Keys(info["run_id"])
-        targets = fleet_targets(keys, [v["id"] for v in sc["vehicles"]], path_listeners(sc))
+        targets = fleet_targets(keys, [v["id"] for v in sc["vehicles"]], path_listeners(sc),
+                                    bool(sc["priorities"]))
         bus = fleet_session(info, [v["id"] for v in sc["vehicles"]])
         ticks: list[int] = []
         bus.subscribe(keys.clock, clock_ticks(ticks))
