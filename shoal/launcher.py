@@ -22,6 +22,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -133,14 +134,16 @@ class RunOptions:
     credentials: Path | None = None  # user:password file (default: generated per run)
 
 
-def wait_listening(port: int, child: Child, timeout: float = 30.0) -> None:
-    """Until 127.0.0.1:port accepts a TCP connection (or `child` exited, or the timeout)."""
+def wait_listening(port: int, child: Child, timeout: float = 30.0) -> bool:
+    """Until 127.0.0.1:port accepts a TCP connection (True), or `child` exited, or the timeout
+    (False: the caller counts it)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and child.proc is not None and child.proc.poll() is None:
         with socket.socket() as s:
             if s.connect_ex(("127.0.0.1", port)) == 0:
-                return
-        time.sleep(0.02)
+                return True
+        time.sleep(0.02)  # polling a port that is not open yet: nothing to wait on
+    return False
 
 
 def make_run_dir(name: str, out: Path | None) -> tuple[str, Path]:
@@ -188,6 +191,7 @@ class Launcher:
         self.waiting_up: dict[str, tuple[Child, float]] = {}  # alive key -> (child, deadline)
         self.up_tries: dict[str, int] = {}  # alive key -> restarts of a process that never came up
         self.alive: set[str] = set()
+        self.wait_timeouts: dict[str, int] = defaultdict(int)  # bounded waits that timed out
         self.paused_by_us = False
         self.creds: security.FleetCredentials | None = None
         self.children: list[Child] = []
@@ -366,6 +370,12 @@ class Launcher:
         (self.run_dir / "processes.json").write_text(json.dumps(
             [c.record() for c in self.children], indent=1))
 
+    def write_stats(self) -> None:
+        """RUN_DIR/stats/launcher.json: the launcher's own bounded waits that timed out."""
+        (self.run_dir / "stats").mkdir(parents=True, exist_ok=True)
+        (self.run_dir / "stats" / "launcher.json").write_text(json.dumps(
+            {"role": "launcher", "id": 0, "wait_timeouts": dict(self.wait_timeouts)}, indent=1))
+
     def write_fault_log(self) -> None:
         (self.run_dir / "faults.json").write_text(json.dumps(
             {"planned": [f.as_dict() for f in self.faults], "log": self.fault_log}, indent=1))
@@ -420,8 +430,11 @@ class Launcher:
             self.write_processes()
             # open the launcher's own session once the first process listens: a session whose
             # first connect is refused was seen to miss the clock for the whole run
-            wait_listening(self.port, self.by_role("router")[0] if self.opts.router
-                           else self.by_role("world")[0])
+            first = self.by_role("router")[0] if self.opts.router else self.by_role("world")[0]
+            if not wait_listening(self.port, first) and first.proc.poll() is None:
+                self.wait_timeouts["listening"] += 1
+                print(f"shoal run: warning: {first.name} did not listen on port {self.port} "
+                      "within 30 s; going on", file=sys.stderr, flush=True)
             (self.run_dir / "run.json").write_text(json.dumps(  # for tools: once listening
                 {"run_id": self.run_id, "endpoint": f"tcp/127.0.0.1:{self.port}",
                  "mode": "client" if self.opts.router else "peer",
@@ -460,6 +473,7 @@ class Launcher:
                 watcher.close()
         wall = time.monotonic() - wall0
         self.write_fault_log()
+        self.write_stats()
         if any(c.role == "recorder" and (c.incarnation or c.injected) for c in self.children):
             from shoal.recover import recover
 
@@ -490,7 +504,7 @@ class Launcher:
             try:
                 c.proc.wait(left)
             except subprocess.TimeoutExpired:
-                pass
+                self.wait_timeouts["agents_exit"] += 1  # stopped by stop_all, and counted
 
     def stop_all(self, abort: bool) -> None:
         """World first (it ends the clock), then agents, supervisor, bridge, recorder, router."""

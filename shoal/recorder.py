@@ -117,6 +117,8 @@ def main(node: Node) -> int:
     node.announce()
     node.run()
     node.drain(QUIET_S, DRAIN_CAP_S)  # the backlog, then what still arrives
+    if not node.inbox.empty():  # the cap came first: what is still queued is not recorded
+        node.wait_timeouts["drain"] += 1
     rec.close()
     node.write_outputs(None, {"recorded": rec.count})
     return 0

@@ -379,6 +379,7 @@ def main(node: Node, wait_for: list[str]) -> int:
     subscribe(node, world)
     node.announce((node.keys.clock, node.keys.record, node.keys.progress))
     if not world.wait_startup():
+        node.wait_timeouts["startup"] += 1
         node.write_outputs(None, {"error": "startup timeout"})
         return 1
     world.run_loop()
