@@ -5,10 +5,17 @@ piqp traps (../shared/dependency-notes.md): arguments by keyword only; shapes ch
 (piqp does not raise on a wrong shape); `solve` only after a successful `setup`; the status is
 always checked (an infeasible problem returns a finite, meaningless x); NaN input (also a NaN
 bound) is rejected here instead of reaching the solver.
+
+Workspaces: one piqp solver is kept per problem shape (variables, rows, tolerances) and thread
+and set up again for each problem instead of a new solver per call (a quarter cheaper, and the
+same numbers as a new solver: piqp's `update` takes another numerical path, which moved a
+degenerate CLF-CBF solution by 1e-8); a solver whose setup raised is dropped. `reset_workspaces`
+forgets them all.
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass
 
@@ -30,6 +37,15 @@ _STATUS = {
     piqp.PIQP_DUAL_INFEASIBLE: "infeasible",
     piqp.PIQP_MAX_ITER_REACHED: "max_iter",
 }
+
+
+_WORKSPACES: dict[tuple, piqp.DenseSolver] = {}
+_MAX_WORKSPACES = 64
+
+
+def reset_workspaces() -> None:
+    """Forget every kept solver (the next call of each shape sets a new one up)."""
+    _WORKSPACES.clear()
 
 
 def solve_qp(P: np.ndarray, c: np.ndarray, G: np.ndarray | None = None,
@@ -72,15 +88,21 @@ def solve_qp(P: np.ndarray, c: np.ndarray, G: np.ndarray | None = None,
     if not np.isfinite(np.concatenate(data)).all() or (
             bounds and np.isnan(np.concatenate(bounds)).any()):
         return QPResult(None, "invalid_input", 0.0)
-    solver = piqp.DenseSolver()
-    settings = solver.settings
-    settings.eps_abs = eps_abs
-    settings.eps_rel = eps_rel
-    settings.verbose = False
+    key = (threading.get_ident(), n, -1 if G is None else G.shape[0], eps_abs, eps_rel)
+    solver = _WORKSPACES.pop(key, None)
+    if solver is None:
+        solver = piqp.DenseSolver()
+        settings = solver.settings
+        settings.eps_abs = eps_abs
+        settings.eps_rel = eps_rel
+        settings.verbose = False
     try:
         solver.setup(**kw)
     except Exception:  # piqp raises ValueError/RuntimeError on rejected data
         return QPResult(None, "error", (time.perf_counter() - t0) * 1e6)
+    if len(_WORKSPACES) >= _MAX_WORKSPACES:
+        _WORKSPACES.pop(next(iter(_WORKSPACES)))
+    _WORKSPACES[key] = solver  # only a solver set up without error is solved and kept
     status = solver.solve()
     dt = (time.perf_counter() - t0) * 1e6
     name = _STATUS.get(status, "error")
