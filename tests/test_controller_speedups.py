@@ -79,18 +79,6 @@ def test_lane_barrier_and_derivatives_are_the_reference_ones():
         assert np.allclose(a.row(pose[2]), b.row(pose[2]), rtol=TOL, atol=TOL)
 
 
-def test_span_discs_hold_their_spans():
-    """The broad phase is exact only if every point of a span lies in its disc."""
-    rng = np.random.default_rng(5)
-    for _ in range(300):
-        pts, degree = _random_curve(rng)
-        curve = lanes.SplineCurve.from_control_points(pts, degree)
-        for j, (s, w) in enumerate(zip(curve.start, curve.width, strict=True)):
-            p = curve.point(np.linspace(s, s + w, 64))
-            d = np.hypot(*(p - curve._disc_c[j]).T)
-            assert np.all(d <= curve._disc_r[j]), (d.max(), curve._disc_r[j])
-
-
 def test_curve_crossing_is_unchanged():
     rng = np.random.default_rng(8)
     for _ in range(300):
@@ -189,3 +177,54 @@ def test_controller_steps_are_the_reference_steps_in_closed_loop(name):
                                     bench._cls(bench.CONTROLLERS[name])], timing)
     assert len(timing.new_us) == steps * len(case.scenario["vehicles"])
     assert timing.max_diff <= 1e-8, timing.max_diff
+
+
+def test_kept_qp_solvers_give_the_numbers_of_a_new_solver():
+    """solve_qp keeps one piqp solver per shape and sets it up again: interleaved shapes, an
+    infeasible problem, rejected input and a cleared cache in between give bit for bit what
+    a new solver per call (the reference) gives."""
+    from shoal.control import qp
+
+    rng = np.random.default_rng(21)
+    problems = [_random_qp(rng) for _ in range(40)]
+    infeasible = {"P": np.eye(2), "c": np.zeros(2), "G": np.array([[1.0, 0.0], [-1.0, 0.0]]),
+                  "h_u": np.array([-1.0, -1.0])}  # x0 <= -1 and x0 >= 1
+    for k in range(400):
+        if k % 50 == 0:
+            qp.reset_workspaces()
+        kw = problems[int(rng.integers(len(problems)))] if k % 7 else infeasible
+        if k % 13 == 0:
+            assert solve_qp(np.eye(2), np.array([np.nan, 0.0])).status == "invalid_input"
+        a, b = solve_qp(**kw), ref_qp.solve_qp(**kw)
+        assert a.status == b.status and a.iterations == b.iterations
+        if b.x is not None:
+            assert np.array_equal(a.x, b.x)
+
+
+def test_lane_minimum_with_straight_spans_is_the_global_minimum():
+    """Evenly spaced collinear control points make straight inner spans, whose barrier
+    polynomials drop in degree next to full-degree ones (the road's straight lanes). There the
+    reference kept a rounding-level leading coefficient and missed the minimum (by up to 1e-2
+    in h): the minimum found is attained, never above the reference's, and at or below a dense
+    brute-force sampling of the curve."""
+    rng = np.random.default_rng(13)
+    for _ in range(400):
+        n = int(rng.integers(4, 14))
+        degree = int(rng.integers(2, min(n, 5)))
+        a, d = rng.normal(0, 30, 2), rng.normal(0, 1, 2)
+        pts = a + np.outer(np.linspace(0, 180, n), d / np.hypot(*d))
+        k = int(rng.integers(n))
+        pts[k:] += rng.normal(0, 8, 2) * (rng.random() < 0.5)  # a kink (or none)
+        new = lanes.SplineCurve.from_control_points(pts, degree)
+        ref = ref_lanes.SplineCurve.from_control_points(pts, degree)
+        _, H, _ = _random_H(rng)
+        centre = pts[int(rng.integers(n))] + rng.normal(0, [1.0, 5.0, 40.0][
+            int(rng.integers(3))], 2)
+        h_new, rho_new = new.min_quadratic(H, centre)
+        h_ref, _ = ref.min_quadratic(H, centre)
+
+        q = new.point(np.r_[rho_new, np.linspace(0.0, 1.0, 20001)]) - centre
+        h = 0.5 * np.einsum("pi,ij,pj->p", q, H, q) - 0.5
+        assert _close(float(h[0]), h_new)  # attained at rho_new
+        assert h_new <= h_ref + TOL * (1 + abs(h_ref))
+        assert h_new <= h[1:].min() + TOL * (1 + abs(h_new))

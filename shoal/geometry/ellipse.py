@@ -10,10 +10,12 @@ candidates are found at once (`trig_quadratic_min`) and the minimum over them is
 
 from __future__ import annotations
 
+import cmath
 import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import lapack
 from scipy.optimize import minimize_scalar
 
 from shoal.control.pf import rot
@@ -139,6 +141,16 @@ def trig_quadratic_min(K: np.ndarray, k: np.ndarray, k0: float) -> tuple[float, 
 
 
 _FIXED = (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)
+_ZCOMPANIONS: dict[int, np.ndarray] = {}
+
+
+def _zcompanion(n: int) -> np.ndarray:
+    """A fresh complex n x n matrix (Fortran order) with ones below the diagonal: the
+    companion matrix numpy's `roots` builds, but for its first row."""
+    base = _ZCOMPANIONS.get(n)
+    if base is None:
+        base = _ZCOMPANIONS[n] = np.eye(n, k=-1, dtype=complex, order="F")
+    return base.copy(order="F")
 
 
 def _trig_min(k00: float, k01: float, k11: float, g0: float, g1: float, g: float
@@ -163,10 +175,15 @@ def _trig_min(k00: float, k01: float, k11: float, g0: float, g1: float, g: float
                 p.pop()
             if len(p) > 1:
                 n = len(p) - 1
-                comp = np.zeros((n, n), complex)
+                comp = _zcompanion(n)
                 comp[0] = [-z / p[0] for z in p[1:]]
-                comp[np.arange(1, n), np.arange(n - 1)] = 1.0
-                cands.extend(np.angle(np.linalg.eigvals(comp)).tolist())
+                # LAPACK's zgeev directly, as numpy's eigvals calls it (its wrapper costs
+                # more than this 4 x 4 problem)
+                roots, _, _, info = lapack.zgeev(comp, compute_vl=0, compute_vr=0,
+                                                 overwrite_a=1)
+                if info != 0:
+                    raise np.linalg.LinAlgError("eigenvalues did not converge")
+                cands.extend(cmath.phase(z) for z in roots.tolist())
 
     def f(r: float) -> float:
         cr, sr = math.cos(r), math.sin(r)

@@ -41,8 +41,6 @@ class SplineCurve:
         self.xy = np.array([np.convolve(a, b) for a, b in zip(cx, cy, strict=True)])
         self.yy = np.array([np.convolve(b, b) for b in cy])
         self.domain = (float(t[k]), float(t[-k - 1]))
-        # broad phase: a disc per span that holds the span (its Bezier control points' hull)
-        self._disc_c, self._disc_r = _span_discs(cx, cy, self.width)
         self._table: SpanTable | None = None
 
     @staticmethod
@@ -85,23 +83,21 @@ class SpanTable:
     all curves come from one matrix product, the derivative roots from the eigenvalues of
     their companion matrices (built as numpy's `polyroots` builds them).
 
-    Broad phase, exact: with lam the smaller eigenvalue of H, h >= lam |B - center|^2 / 2 -
-    1/2, and span j lies in its disc (centre c_j, radius r_j), so h >= lb_j = lam max(0,
-    |c_j - center| - r_j)^2 / 2 - 1/2 on it. A span whose lb_j is above a value its curve
-    already attains (a span start) holds neither the minimum nor a tie with it, and its
-    candidates are not computed; the candidates left, in their order (starts, ends, roots by
-    span), give the minimum and minimiser of all candidates. A second, tighter phase on the
-    spans left: the Bernstein coefficients b of a span's polynomial bound it from below
-    (convex hull property), b_0 and b_last are its values at the span ends, and diff(b) are
-    (up to a positive factor) the Bernstein coefficients of its derivative, so a span with
-    min b above the least value attained, or with diff(b) all of one sign (monotone: no
-    stationary point inside), needs no roots."""
+    Broad phase, exact: the Bernstein coefficients b of a span's polynomial on [0, 1] bound it
+    from below (convex hull property), b_0 and b_last are its values at the span ends, and
+    diff(b) are (up to a positive factor) the Bernstein coefficients of its derivative. A span
+    with min b above the least end value its curve attains (by more than rounding) holds
+    neither the minimum nor a tie with it, and a span with diff(b) all of one sign (monotone:
+    no stationary point inside) has its minimum at an end: neither needs roots. The candidates
+    left, in their order (starts, ends, roots by span), give the minimum and minimiser of all
+    candidates (the first of least value per curve)."""
 
     def __init__(self, curves: tuple[SplineCurve, ...]) -> None:
         self.curves = curves
         n = max(c.xx.shape[1] for c in curves)  # degree 2k + 1 coefficients, padded
         sizes = [len(c.start) for c in curves]
         self.first = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(int)
+        self.ranges = [(int(f), int(f) + k) for f, k in zip(self.first, sizes, strict=True)]
         self.curve_of = np.repeat(np.arange(len(curves)), sizes)
         self.start = np.concatenate([c.start for c in curves])
         self.width = np.concatenate([c.width for c in curves])
@@ -115,12 +111,12 @@ class SpanTable:
         self.x, self.y = x, y
         self.deriv = np.arange(1, n, dtype=float)
         self.exps = np.arange(n)
-        self.powers = self.width[:, None] ** np.arange(n)  # local parameter -> [0, 1]
-        # power basis on [0, 1] -> Bernstein basis: b_j = sum_i<=j C(j, i) / C(n-1, i) a_i
-        self.conv_t = np.array([[math.comb(j, i) / math.comb(n - 1, i) if i <= j else 0.0
-                                 for j in range(n)] for i in range(n)])
-        self.disc_c = np.concatenate([c._disc_c for c in curves])
-        self.disc_r = np.concatenate([c._disc_r for c in curves])
+        # power basis in the local parameter -> Bernstein basis on [0, 1], per span:
+        # b_j = sum_i<=j C(j, i) / C(n-1, i) a_i w^i, as one (n x n) matrix per span
+        conv_t = np.array([[math.comb(j, i) / math.comb(n - 1, i) if i <= j else 0.0
+                            for j in range(n)] for i in range(n)])
+        powers = self.width[:, None] ** np.arange(n)
+        self.to_bern = powers[:, :, None] * conv_t  # (spans, n, n)
 
     def minima(self, h00: float, h01: float, h11: float, px: float, py: float
                ) -> list[SpanMinimum]:
@@ -129,51 +125,45 @@ class SpanTable:
         hpx, hpy = h00 * px + h01 * py, h01 * px + h11 * py
         w = np.array([0.5 * h00, h01, 0.5 * h11, -hpx, -hpy, 0.5 * (px * hpx + py * hpy) - 0.5])
         poly = (w @ self.basis).reshape(-1, self.n)
-        best = np.minimum.reduceat(poly[:, 0], self.first)  # per curve, at the span starts
-        half_tr, disc = 0.5 * (h00 + h11), math.hypot(0.5 * (h00 - h11), h01)
-        lam = (half_tr - disc) * (1.0 - 1e-12)  # rounding of lam: err towards a lower bound
-        if lam > 0:
-            gap = np.maximum(np.hypot(self.disc_c[:, 0] - px, self.disc_c[:, 1] - py)
-                             - self.disc_r, 0.0)
-            bound = best[self.curve_of]
-            keep = np.flatnonzero(0.5 * lam * gap * gap - 0.5
-                                  <= bound + 1e-9 * (1.0 + np.abs(bound)))
-        else:  # H not positive definite: no bound, every span
-            keep = np.arange(len(self.start))
-        # second broad phase (class docstring): Bernstein coefficients of the spans left
-        pk, width = poly[keep], self.width[keep]
-        bern = (pk * self.powers[keep]) @ self.conv_t
-        ends = bern[:, -1]
-        np.minimum.at(best, self.curve_of[keep], ends)  # per curve, least start or end
-        bound = best[self.curve_of[keep]]
-        # a stationary point inside needs a sign change of the derivative, whose Bernstein
-        # coefficients are proportional to diff(bern): monotone spans (all of one sign, by
-        # more than rounding) have none
+        bern = np.matmul(poly[:, None, :], self.to_bern)[:, 0]  # (spans, n)
+        starts, ends = poly[:, 0].tolist(), bern[:, -1].tolist()
+        # per curve the first least start or end (starts before ends)
+        best = []
+        for lo, hi in self.ranges:
+            s, e = starts[lo:hi], ends[lo:hi]
+            ms, me = min(s), min(e)
+            if ms <= me:
+                j = lo + s.index(ms)
+                best.append([ms, j, 0.0])
+            else:
+                j = lo + e.index(me)
+                best.append([me, j, float(self.width[j])])
+        bound = np.array([b[0] for b in best])[self.curve_of]
+        # spans that can hold a value at or below the least end value (class docstring), and
+        # whose derivative changes sign (all of one sign, by more than rounding: monotone)
         slope = np.diff(bern, axis=1)
-        tol = 1e-12 * np.abs(bern).max(axis=1)
-        monotone = (slope > tol[:, None]).all(axis=1) | (slope < -tol[:, None]).all(axis=1)
+        tol = 1e-12 * np.abs(bern).max(axis=1, keepdims=True)
+        monotone = (slope > tol).all(axis=1) | (slope < -tol).all(axis=1)
         inner = np.flatnonzero((bern.min(axis=1) <= bound + 1e-9 * (1.0 + np.abs(bound)))
                                & ~monotone)
-        rows, roots = _span_roots(pk[inner], width[inner], self.deriv)
-        rows = inner[rows]
-        nk = len(keep)
-        local = np.arange(nk)
-        cand_row = np.concatenate([local, local, rows])
-        cand_t = np.concatenate([np.zeros(nk), width, roots])
-        vals = np.concatenate([pk[:, 0], ends,
-                               np.einsum("ij,ij->i", pk[rows], roots[:, None] ** self.exps)])
-        span = keep[cand_row]
-        # per curve the first candidate of least value (the order of a single sorted pass)
-        order = np.lexsort((np.arange(len(vals)), vals, self.curve_of[span]))
-        curve_sorted = self.curve_of[span[order]]
-        firsts = order[np.flatnonzero(np.r_[True, curve_sorted[1:] != curve_sorted[:-1]])]
-        sp, ts = span[firsts], cand_t[firsts]
+        if len(inner):
+            curve_of, start = self.curve_of, inner.tolist()
+            coeffs = poly[inner].tolist()
+            for k, t in _span_roots(poly[inner], self.width[inner], self.deriv):
+                v = 0.0
+                for a in reversed(coeffs[k]):  # the span polynomial at t (Horner)
+                    v = v * t + a
+                b = best[curve_of[start[k]]]
+                if v < b[0]:  # roots come after every start and end: strictly less
+                    b[:] = v, start[k], t
+        sp = np.array([b[1] for b in best])
+        ts = np.array([b[2] for b in best])
         tp = ts[:, None] ** self.exps
-        bx = np.einsum("ij,ij->i", self.x[sp], tp)
-        by = np.einsum("ij,ij->i", self.y[sp], tp)
-        return [SpanMinimum(float(vals[i]), float(self.start[j] + t), float(x), float(y))
-                for i, j, t, x, y in zip(firsts.tolist(), sp.tolist(), ts.tolist(),
-                                         bx.tolist(), by.tolist(), strict=True)]
+        bx = np.einsum("ij,ij->i", self.x[sp], tp).tolist()
+        by = np.einsum("ij,ij->i", self.y[sp], tp).tolist()
+        start = self.start
+        return [SpanMinimum(float(v), float(start[j] + t), x, y)
+                for (v, j, t), x, y in zip(best, bx, by, strict=True)]
 
 
 _TABLES: dict[tuple[int, ...], SpanTable] = {}
@@ -191,26 +181,6 @@ def span_table(curves: tuple[SplineCurve, ...]) -> SpanTable:
     return table
 
 
-def _span_discs(cx: np.ndarray, cy: np.ndarray, width: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
-    """Per span, a disc holding the span's curve: the span in Bernstein form on [0, 1] has
-    control points b_j = sum_i<=j C(j, i) / C(k, i) a_i w^i (a_i its power coefficients in the
-    local parameter, w its width), and the curve lies in their convex hull, so in the disc
-    around their mean reaching the farthest one. The radius is padded for rounding (1e-9 of
-    the coordinates' scale)."""
-    k = cx.shape[1] - 1
-    conv = np.zeros((k + 1, k + 1))  # conv[j, i] = C(j, i) / C(k, i)
-    for j in range(k + 1):
-        for i in range(j + 1):
-            conv[j, i] = math.comb(j, i) / math.comb(k, i)
-    scale = width[:, None] ** np.arange(k + 1)
-    bx, by = (cx * scale) @ conv.T, (cy * scale) @ conv.T  # (spans, k+1)
-    centre = np.stack([bx.mean(axis=1), by.mean(axis=1)], axis=1)
-    r = np.hypot(bx - centre[:, :1], by - centre[:, 1:]).max(axis=1)
-    size = 1.0 + np.abs(bx).max(axis=1) + np.abs(by).max(axis=1)
-    return centre, r + 1e-9 * size
-
-
 def _pad(c: np.ndarray, n: int) -> np.ndarray:
     out = np.zeros((c.shape[0], n))
     out[:, : c.shape[1]] = c
@@ -218,67 +188,53 @@ def _pad(c: np.ndarray, n: int) -> np.ndarray:
 
 
 def _span_roots(poly: np.ndarray, width: np.ndarray, deriv: np.ndarray | None = None
-                ) -> tuple[np.ndarray, np.ndarray]:
-    """Real roots in [0, width_j] of the derivative of each span polynomial, as (rows, roots)
-    in row order, each row's roots ascending.
+                ) -> list[tuple[int, float]]:
+    """Real roots in [0, width_j] of the derivative of each span polynomial, as (row, root)
+    pairs in row order, each row's roots ascending.
 
     Each row's roots are the eigenvalues of its companion matrix, built as numpy's
-    `polyroots` builds it (so the roots of polyroots)."""
+    `polyroots` builds it: rotated by 180 degrees (ones above the diagonal, the scaled
+    coefficients, highest first, in the first column), which keeps a small root accurate next
+    to a huge one (a leading coefficient at rounding level); taken from LAPACK's dgeev directly
+    (numpy's batched eigvals and its complex sort cost more than the few small matrices
+    here). A degree-1 derivative has its one root."""
     if deriv is None:
         deriv = np.arange(1, poly.shape[1], dtype=float)
-    d = poly[:, 1:] * deriv  # derivative coefficients, lowest first
-    mag = np.abs(d)
-    # coefficients below 1e-14 of the row's largest are taken as 0 (the degree drops)
-    big = mag > 1e-14 * mag.max(axis=1, keepdims=True)
-    if big[:, -1].all():  # the usual case: every row of full degree
-        return _roots_of_degree(d, np.arange(len(d)), d.shape[1] - 1, width)
-    deg = np.where(big.any(axis=1), d.shape[1] - 1 - np.argmax(big[:, ::-1], axis=1), 0)
-    out_j, out_r = [], []
-    for dg in np.unique(deg):
-        if dg > 0:
-            rows = np.flatnonzero(deg == dg)
-            j, r = _roots_of_degree(d[rows, : dg + 1], rows, int(dg), width)
-            out_j.append(j)
-            out_r.append(r)
-    if not out_j:
-        return np.zeros(0, int), np.zeros(0)
-    js, rs = np.concatenate(out_j), np.concatenate(out_r)
-    order = np.argsort(js, kind="stable")  # row order, as the per-row loop gave them
-    return js[order], rs[order]
+    out: list[tuple[int, float]] = []
+    for row, (d, w) in enumerate(zip((poly[:, 1:] * deriv).tolist(), width.tolist(),
+                                     strict=True)):
+        # a coefficient whose term stays below 1e-14 of the largest over the span is taken as
+        # 0 (the degree drops): a straight span's rounding-level leading coefficient would
+        # otherwise make its small root inaccurate (measured 8e-3 off in h)
+        scaled = [abs(x) * w**i for i, x in enumerate(d)]
+        small = 1e-14 * max(scaled)
+        dg = len(d) - 1
+        while dg > 0 and not scaled[dg] > small:
+            dg -= 1
+        if dg == 1:
+            r = -d[0] / d[1]
+            if 0 <= r <= w:
+                out.append((row, r))
+        elif dg > 1:
+            mat = _companion(dg)
+            mat[:, 0] = [-x / d[dg] for x in d[dg - 1::-1]]
+            wr, wi, _, _, info = lapack.dgeev(mat, compute_vl=0, compute_vr=0, overwrite_a=1)
+            if info != 0:
+                raise np.linalg.LinAlgError("eigenvalues did not converge")
+            out.extend((row, r) for r, i in sorted(zip(wr.tolist(), wi.tolist(), strict=True))
+                       if abs(i) <= 1e-9 * (1 + abs(r)) and 0 <= r <= w)
+    return out
 
 
 _COMPANIONS: dict[int, np.ndarray] = {}
 
 
-def _roots_of_degree(c: np.ndarray, rows: np.ndarray, dg: int, width: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray]:
-    """Real roots in [0, width[rows]] of the degree-dg polynomials c (lowest first)."""
-    if dg == 1:
-        roots = -c[:, 0] / c[:, 1]
-        ok = (roots >= 0) & (roots <= width[rows])
-        return rows[ok], roots[ok]
+def _companion(dg: int) -> np.ndarray:
+    """A fresh (Fortran-ordered) dg x dg matrix with ones above the diagonal, else zeros."""
     base = _COMPANIONS.get(dg)
     if base is None:
-        base = _COMPANIONS[dg] = np.eye(dg, k=-1)  # ones below the diagonal
-    last = -(c[:, :-1] / c[:, -1:])
-    out_j, out_r = [], []
-    for i, col in enumerate(last):
-        mat = base.copy(order="F")
-        mat[:, -1] = col
-        # LAPACK dgeev directly, as numpy's eigvals calls it (its wrapper costs more than
-        # the few small matrices here)
-        wr, wi, _, _, info = lapack.dgeev(mat, compute_vl=0, compute_vr=0, overwrite_a=1)
-        if info != 0:
-            raise np.linalg.LinAlgError("eigenvalues did not converge")
-        order = np.lexsort((wi, wr))  # ascending as complex numbers, as polyroots sorts
-        real, imag = wr[order], wi[order]
-        ok = (np.abs(imag) <= 1e-9 * (1 + np.abs(real))) & (real >= 0) \
-            & (real <= width[rows[i]])
-        out_r.append(real[ok])
-        out_j.append(np.full(int(ok.sum()), rows[i]))
-    if not out_j:
-        return np.zeros(0, int), np.zeros(0)
-    return np.concatenate(out_j), np.concatenate(out_r)
+        base = _COMPANIONS[dg] = np.eye(dg, k=1, order="F")
+    return base.copy(order="F")
 
 
 @dataclass(frozen=True)
