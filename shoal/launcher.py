@@ -374,7 +374,8 @@ class Launcher:
         """RUN_DIR/stats/launcher.json: the launcher's own bounded waits that timed out."""
         (self.run_dir / "stats").mkdir(parents=True, exist_ok=True)
         (self.run_dir / "stats" / "launcher.json").write_text(json.dumps(
-            {"role": "launcher", "id": 0, "wait_timeouts": dict(self.wait_timeouts)}, indent=1))
+            {"role": "launcher", "id": 0, "cpu_s": time.process_time(),
+             "wait_timeouts": dict(self.wait_timeouts)}, indent=1))
 
     def write_fault_log(self) -> None:
         (self.run_dir / "faults.json").write_text(json.dumps(
