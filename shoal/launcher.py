@@ -12,6 +12,7 @@ processes restarted by the `[restart]` policy (shoal/faults.py, docs/faults.md).
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import json
 import os
@@ -23,6 +24,7 @@ import subprocess
 import sys
 import time
 from collections import defaultdict
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -144,6 +146,23 @@ def wait_listening(port: int, child: Child, timeout: float = 30.0) -> bool:
                 return True
         time.sleep(0.02)  # polling a port that is not open yet: nothing to wait on
     return False
+
+
+@contextlib.contextmanager
+def deferred_interrupts() -> Iterator[Callable[[], bool]]:
+    """SIGINT and SIGTERM are noted, not raised, inside the block; yields `again()`, whether
+    one came. Outside the main thread (no signal handlers there) it does nothing."""
+    seen: list[int] = []
+    try:
+        old = {sig: signal.signal(sig, lambda s, _f: seen.append(s))
+               for sig in (signal.SIGINT, signal.SIGTERM)}
+    except ValueError:
+        old = {}
+    try:
+        yield lambda: bool(seen)
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 def make_run_dir(name: str, out: Path | None) -> tuple[str, Path]:
@@ -468,7 +487,9 @@ class Launcher:
         finally:
             if not self.opts.quiet and sys.stdout.isatty():
                 print()
-            self.stop_all(failure is not None or interrupted)
+            with deferred_interrupts() as again:  # a second Ctrl-C/SIGTERM must not cut the
+                self.stop_all(failure is not None or interrupted)  # cleanup short (orphans)
+            interrupted |= again()
             if watcher is not None:
                 self.watcher = None
                 watcher.close()

@@ -2,6 +2,7 @@
 
 import os
 import signal
+import subprocess
 
 import numpy as np
 import pytest
@@ -182,8 +183,10 @@ def test_decode_error_is_what_garbage_raises():
         decode(b"\xff\x00junk")
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
-def test_ctrl_c_stops_every_process_and_keeps_the_recording(tmp_path, sig):
+@pytest.mark.parametrize("sig,times", [(signal.SIGINT, 1), (signal.SIGTERM, 1),
+                                       (signal.SIGINT, 3)],
+                         ids=["ctrl-c", "sigterm", "ctrl-c-thrice"])
+def test_ctrl_c_stops_every_process_and_keeps_the_recording(tmp_path, sig, times):
     import json
 
     out = tmp_path / "run"
@@ -197,7 +200,12 @@ def test_ctrl_c_stops_every_process_and_keeps_the_recording(tmp_path, sig):
     wait_for(lambda: len(ticks) > 20, "the run to be under way")
     bus.close()
     pids = [p["pid"] for p in json.loads((out / "processes.json").read_text())]
-    proc.send_signal(sig)
+    for _ in range(times):  # an impatient user: the next ones land during the cleanup
+        proc.send_signal(sig)
+        try:
+            proc.wait(0.05)
+        except subprocess.TimeoutExpired:
+            pass
     _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130 and "interrupted" in stderr and "Traceback" not in stderr
     for pid in pids:  # no orphans
