@@ -11,6 +11,10 @@ import sys
 
 from shoal.errors import ShoalError
 
+DESCRIPTION = """Run, fault-inject and measure a fleet of marine robots as a distributed program:
+one OS process per vehicle (observers and QP controllers), a world, a supervisor and a recorder
+talking over Eclipse Zenoh. Start with `shoal run` (the default scenario) and see README.md."""
+
 COMMANDS = (
     "run", "world", "agent", "supervisor", "recorder", "router", "bridge",
     "analyze", "simulate", "compare", "plot", "report", "faults", "recover",
@@ -29,7 +33,8 @@ PROCESSES = ("world", "agent", "supervisor", "recorder", "router")  # fleet proc
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """Every command's parser, or only `only`'s: a fleet process does not import the other
     commands' modules (the equilibria analysis, the launcher: 0.5 s and 40 MB per process)."""
-    parser = argparse.ArgumentParser(prog="shoal", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="shoal", description=DESCRIPTION)
+    parser.add_argument("--version", action="version", version=f"shoal {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS if only is None else (only,):
         try:
@@ -40,6 +45,15 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
             raise
         module.register(sub)
     return parser
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("shoal")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown (not installed)"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -16,7 +16,7 @@ from shoal.launcher import Launcher, RunOptions
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("faults", help="run a seeded fault campaign",
                        description="Run N seeded fault runs (random kill/restart of one agent, a "
-                                   "supervisor loss, 30%% bursty loss on all links) and write "
+                                   "supervisor loss, 30% bursty loss on all links) and write "
                                    "DIR/campaign.json (docs/faults.md).")
     p.add_argument("scenario", type=Path)
     p.add_argument("--runs", type=int, default=20)
