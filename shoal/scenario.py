@@ -79,6 +79,7 @@ SECTIONS: dict[str, dict[str, Any]] = {
         "exact_check": False,  # world: exact ellipse/lane overlap check every physics step
     },
 }
+KEY_CHUNK_FORBIDDEN = set("/*$?#")  # Zenoh key expressions: a chunk holds none of these
 TOP_LEVEL: dict[str, Any] = {"name": "", "description": "", "priorities": True}
 LISTS = ("vehicles", "targets", "obstacles", "lanes", "faults")
 FREE_FORM = ("controller",)
@@ -170,6 +171,11 @@ def resolve(data: dict[str, Any], name: str) -> dict[str, Any]:
         out[key] = _check_type(key, out.get(key, default), default)
     if not out["name"]:
         out["name"] = name
+    bad = sorted(set(out["name"]) & KEY_CHUNK_FORBIDDEN)
+    if bad or not out["name"].isprintable() or any(c.isspace() for c in out["name"]):
+        raise ScenarioError("name", f"{out['name']!r} is not usable in a Zenoh key (every run's "
+                            "keys start shoal/<name>-...): use letters, digits, '-', '_' or '.'"
+                            + (f"; not {' '.join(bad)}" if bad else ""))
     for section, defaults in SECTIONS.items():
         table = out.get(section, {})
         if not isinstance(table, dict):
