@@ -42,6 +42,8 @@ SECTIONS: dict[str, dict[str, Any]] = {
         "omega_max": 1.0,  # rad/s
         "u_max": 5.0,  # integrator model: per-axis speed limit, m/s
         "failsafe_hold_s": 1.0,  # silent vehicle: hold the last command, then stop
+        # geodetic origin of the local frame [lat, lon (deg), alt (m)]: maps, MAVLink, fixes
+        "origin": [41.185, -8.704, 0.0],  # Porto de Leixoes
     },
     "network": {
         "path_rate": 1.0,  # Hz of PathInfo messages between vehicles
