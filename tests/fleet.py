@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -28,16 +30,60 @@ def shoal_cmd(*args: str) -> list[str]:
     return [sys.executable, "-m", "shoal", *args]
 
 
+STARTED: list[tuple[subprocess.Popen, Path]] = []  # every fleet a test started (conftest reaps)
+
+
 def run_fleet(out: Path, *args: str, timeout: float = 600) -> FleetRun:
-    """`shoal run ARGS --out OUT --quiet`; returns the finished process and its run dir."""
-    proc = subprocess.run(shoal_cmd("run", *args, "--out", str(out), "--quiet"),
-                          capture_output=True, text=True, timeout=timeout, cwd=ROOT)
-    return FleetRun(proc, out)
+    """`shoal run ARGS --out OUT --quiet`; returns the finished process and its run dir. On a
+    timeout the fleet is stopped (`reap`) before the error propagates."""
+    proc = start_fleet(out, *args)
+    try:
+        stdout, stderr = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        reap(proc, out)
+        raise
+    return FleetRun(subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr), out)
 
 
-def start_fleet(out: Path, *args: str) -> subprocess.Popen:
-    return subprocess.Popen(shoal_cmd("run", *args, "--out", str(out), "--quiet"),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+def start_fleet(out: Path, *args: str, sigint_ignored: bool = False) -> subprocess.Popen:
+    """`shoal run` in the background; `sigint_ignored`: started the way a shell starts a
+    background job (SIGINT ignored), which `shoal run` must override."""
+    pre = (lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if sigint_ignored else None
+    proc = subprocess.Popen(shoal_cmd("run", *args, "--out", str(out), "--quiet"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                            preexec_fn=pre)
+    STARTED.append((proc, out))
+    return proc
+
+
+def reap(proc: subprocess.Popen, out: Path, grace: float = 30.0) -> list[int]:
+    """Stop a fleet a test started and leave nothing behind: SIGTERM to `shoal run` (it stops
+    its processes), SIGKILL after `grace`, then SIGKILL any process still holding `out` in its
+    command line (each fleet process runs in its own session, outside the launcher's group).
+    Returns the pids killed that way (orphans)."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.communicate(timeout=grace)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
+    orphans = []
+    needle = str(out).encode()
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if needle in cmdline and b"shoal" in cmdline:
+            try:
+                os.kill(int(entry.name), signal.SIGKILL)
+                orphans.append(int(entry.name))
+            except ProcessLookupError:
+                pass
+    return orphans
 
 
 def wait_for(predicate: Any, what: str, timeout: float = 60.0, poll: float = 0.05) -> Any:

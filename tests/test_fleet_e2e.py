@@ -1,5 +1,6 @@
 """The default scenario end to end: separate OS processes over real Zenoh, in lockstep."""
 
+import json
 import os
 import signal
 import subprocess
@@ -183,14 +184,16 @@ def test_decode_error_is_what_garbage_raises():
         decode(b"\xff\x00junk")
 
 
-@pytest.mark.parametrize("sig,times", [(signal.SIGINT, 1), (signal.SIGTERM, 1),
-                                       (signal.SIGINT, 3)],
-                         ids=["ctrl-c", "sigterm", "ctrl-c-thrice"])
-def test_ctrl_c_stops_every_process_and_keeps_the_recording(tmp_path, sig, times):
+@pytest.mark.parametrize("sig,times,ignored", [(signal.SIGINT, 1, False),
+                                               (signal.SIGTERM, 1, False),
+                                               (signal.SIGINT, 3, False),
+                                               (signal.SIGINT, 1, True)],
+                         ids=["ctrl-c", "sigterm", "ctrl-c-thrice", "ctrl-c-background-job"])
+def test_ctrl_c_stops_every_process_and_keeps_the_recording(tmp_path, sig, times, ignored):
     import json
 
     out = tmp_path / "run"
-    proc = start_fleet(out, "--duration", "100000")
+    proc = start_fleet(out, "--duration", "100000", sigint_ignored=ignored)
     info = run_info(out)
     from shoal.transport import ZenohBus, ZenohOptions
 
@@ -231,3 +234,28 @@ def test_same_seed_gives_the_same_run_through_real_processes(tmp_path):
     for r in runs:  # the loss was real (counters of the final tick's messages may differ:
         # whether they arrive before the world ends the run is not part of the run)
         assert sum(link["dropped"] for link in r.summary["links"].values()) > 0
+
+
+def test_a_fleet_whose_launcher_died_is_reaped(tmp_path):
+    """The suite's safety net (tests/conftest.py): a launcher killed outright leaves its
+    processes running (each in its own session); `reap` finds and stops them by RUN_DIR."""
+    from fleet import reap
+
+    out = tmp_path / "run"
+    proc = start_fleet(out, "--duration", "100000")
+    info = run_info(out)
+    from shoal.transport import ZenohBus, ZenohOptions
+
+    ticks = []
+    bus = ZenohBus(ZenohOptions(connect=[info["endpoint"]]))
+    bus.subscribe(f"shoal/{info['run_id']}/clock", lambda k, p: ticks.append(p))
+    wait_for(lambda: len(ticks) > 5, "the run to be under way")
+    bus.close()
+    pids = [p["pid"] for p in json.loads((out / "processes.json").read_text())]
+    proc.kill()
+    proc.communicate()
+    orphans = reap(proc, out)
+    assert set(orphans) >= set(pids)  # world, recorder, supervisor, agents: all were left
+    for pid in pids:
+        wait_for(lambda pid=pid: not os.path.exists(f"/proc/{pid}") or
+                 open(f"/proc/{pid}/stat").read().split()[2] == "Z", f"pid {pid} to go")
