@@ -5,8 +5,10 @@ Foxglove for one raw fleet message: a list of (topic, schema_name, payload dict)
 registers each topic lazily with `SCHEMAS[schema_name]` (jsonschema, message encoding json).
 
 Topics (docs/operations.md):
+    /tf                        foxglove.FrameTransforms  world -> vehicle/<id>, every tick
     /vehicle/<id>/pose         foxglove.PoseInFrame   every state
-    /vehicle/<id>/fix          foxglove.LocationFix   with the vehicle's scene (<= SCENE_HZ)
+    /vehicle/<id>/fix          foxglove.LocationFix   with the vehicle's scene (<= SCENE_HZ),
+                                                      frame vehicle/<id>, with heading
     /vehicle/<id>/diagnostics  shoal.Diagnostics      every Diagnostics message
     /scene/vehicle/<id>        foxglove.SceneUpdate   heading arrow, barrier outline, label,
                                                       virtual point (<= SCENE_HZ of sim time)
@@ -40,7 +42,7 @@ from proto import (
     TargetState,
     VehicleState,
 )
-from shoal.mavlink.geo import DEFAULT_ORIGIN, Origin, geodetic_from_local
+from shoal.mavlink.geo import Origin, geodetic_from_local, origin_of
 from shoal.scene import BodyShape, body_shapes, build_paths, lane_polylines, vehicle_paths
 
 SCENE_HZ = 2.0  # max rate of a vehicle's scene and fix, per sim second
@@ -97,7 +99,12 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     "foxglove.LocationFix": _obj(
         "foxglove.LocationFix", timestamp=_TIME, frame_id={"type": "string"}, latitude=_N,
         longitude=_N, altitude=_N, position_covariance=_arr(_N),
-        position_covariance_type={"type": "integer"}),
+        position_covariance_type={"type": "integer"},
+        heading={"type": "number", "description": "rad, clockwise from north"}),
+    "foxglove.FrameTransforms": _obj(
+        "foxglove.FrameTransforms", transforms=_arr(_obj(
+            timestamp=_TIME, parent_frame_id={"type": "string"},
+            child_frame_id={"type": "string"}, translation=_VEC3, rotation=_QUAT))),
     "foxglove.Log": _obj(
         "foxglove.Log", timestamp=_TIME,
         level={"type": "integer", "description": "1 debug, 2 info, 3 warning, 4 error, 5 fatal"},
@@ -172,11 +179,30 @@ def _text(x: float, y: float, text: str) -> dict[str, Any]:
             "scale_invariant": True, "color": _color((1.0, 1.0, 1.0)), "text": text}
 
 
+def vehicle_frame(vid: int) -> str:
+    return f"vehicle/{vid}"
+
+
+def frame_transform(state: VehicleState) -> dict[str, Any]:
+    """world -> vehicle/<id>: the vehicle's pose (x east, y north, heading psi)."""
+    x, y, psi = state.pose
+    return {"timestamp": stamp(state.t), "parent_frame_id": "world",
+            "child_frame_id": vehicle_frame(state.id),
+            "translation": {"x": x, "y": y, "z": 0.0}, "rotation": quat_yaw(psi)}
+
+
+def compass_heading(psi: float) -> float:
+    """LocationFix.heading: rad clockwise from north in [0, 2 pi) of psi (from east, CCW)."""
+    return (math.pi / 2.0 - psi) % (2.0 * math.pi)
+
+
 class FoxgloveConverter:
     """Turns raw fleet messages into Foxglove json messages; keeps per-topic throttles."""
 
-    def __init__(self, scenario: dict[str, Any], origin: Origin = DEFAULT_ORIGIN) -> None:
-        self.scenario, self.origin = scenario, origin
+    def __init__(self, scenario: dict[str, Any], origin: Origin | None = None) -> None:
+        """`origin`: the geodetic origin of the fixes, default the scenario's world.origin."""
+        self.scenario = scenario
+        self.origin = origin if origin is not None else origin_of(scenario)
         ids = [int(v["id"]) for v in scenario.get("vehicles", [])]
         self._color = {vid: PALETTE[i % len(PALETTE)] for i, vid in enumerate(ids)}
         self._shapes: dict[int, BodyShape] = body_shapes(scenario)
@@ -200,11 +226,16 @@ class FoxgloveConverter:
             self._next_map = t + MAP_PERIOD_S
             out.append(("/scene/map", "foxglove.SceneUpdate", self.map_scene(t)))
         if isinstance(msg, Clock):  # the world's tick: every measurement of it
+            if msg.states:
+                out.append(("/tf", "foxglove.FrameTransforms",
+                            {"transforms": [frame_transform(s) for s in msg.states]}))
             for state in msg.states:
                 out.extend(self._state(state))
             for part in (*msg.targets, *msg.detections):
                 out.extend(self.convert(key, part, t))
         elif isinstance(msg, VehicleState):
+            out.append(("/tf", "foxglove.FrameTransforms",
+                        {"transforms": [frame_transform(msg)]}))
             out.extend(self._state(msg))
         elif isinstance(msg, Command):
             if msg.diag is not None:
@@ -258,9 +289,9 @@ class FoxgloveConverter:
                     scene(entity(f"vehicle/{msg.id}", msg.t, **prims))))
         lat, lon = geodetic_from_local(x, y, self.origin)
         out.append((f"/vehicle/{msg.id}/fix", "foxglove.LocationFix", {
-            "timestamp": stamp(msg.t), "frame_id": "world", "latitude": lat, "longitude": lon,
-            "altitude": self.origin.alt, "position_covariance": [0.0] * 9,
-            "position_covariance_type": 0}))
+            "timestamp": stamp(msg.t), "frame_id": vehicle_frame(msg.id), "latitude": lat,
+            "longitude": lon, "altitude": self.origin.alt, "position_covariance": [0.0] * 9,
+            "position_covariance_type": 0, "heading": compass_heading(psi)}))
         return out
 
     def virtual_point(self, vid: int) -> tuple[float, float] | None:

@@ -9,8 +9,9 @@ import pytest
 from synthetic_run import SCENARIO
 
 from proto import Diagnostics, Event, PathInfo, VehicleState
+from shoal.errors import ScenarioError
 from shoal.foxglove import SCENE_HZ, FoxgloveConverter
-from shoal.mavlink.geo import DEFAULT_ORIGIN, geodetic_from_local
+from shoal.mavlink.geo import DEFAULT_ORIGIN, Origin, geodetic_from_local
 from shoal.scenario import load
 
 
@@ -61,3 +62,29 @@ def test_diagnostics_and_events(conv):
                                                      text="QP infeasible"), 1.0)
     assert (topic, schema, log["level"], log["message"]) == ("/events", "foxglove.Log", 4,
                                                              "QP infeasible")
+
+
+def test_transform_tree_and_fix_in_the_vehicle_frame_with_compass_heading(conv):
+    out = {topic: payload for topic, _, payload in conv.convert("k", state(0.5), 0.5)}
+    [tf] = out["/tf"]["transforms"]
+    assert (tf["parent_frame_id"], tf["child_frame_id"]) == ("world", "vehicle/1")
+    assert (tf["translation"]["x"], tf["translation"]["y"]) == (10.0, 0.0)
+    assert tf["rotation"]["z"] == pytest.approx(math.sin(math.pi / 4))  # psi = pi/2: north
+    fix = out["/vehicle/1/fix"]
+    assert fix["frame_id"] == "vehicle/1"
+    assert fix["heading"] == pytest.approx(0.0)  # facing north
+    east = VehicleState(id=1, tick=10, t=1.0, pose=[0.0, 0.0, 0.0], vel=[1.0, 0.0])
+    fix = {t: p for t, _, p in conv.convert("k", east, 1.0)}["/vehicle/1/fix"]
+    assert fix["heading"] == pytest.approx(math.pi / 2)  # clockwise from north
+
+
+def test_fixes_use_the_scenario_origin(tmp_path):
+    (tmp_path / "s.toml").write_text(SCENARIO)
+    sc = load(tmp_path / "s.toml", ["world.origin=[38.7, -9.1, 12.0]"])
+    out = {t: p for t, _, p in FoxgloveConverter(sc).convert("k", state(0.0), 0.0)}
+    fix = out["/vehicle/1/fix"]
+    assert (fix["latitude"], fix["longitude"]) == pytest.approx(
+        geodetic_from_local(10.0, 0.0, Origin(38.7, -9.1, 12.0)))
+    assert fix["altitude"] == 12.0
+    with pytest.raises(ScenarioError, match="world.origin"):
+        FoxgloveConverter(load(tmp_path / "s.toml", ["world.origin=[95.0, 0.0, 0.0]"]))

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from shoal.errors import ShoalError
+from shoal.errors import ScenarioError, ShoalError
 
 WGS84_A = 6378137.0  # semi-major axis, m
 WGS84_E2 = 6.69437999014e-3  # first eccentricity squared
@@ -31,8 +31,20 @@ class Origin:
         w = 1.0 - WGS84_E2 * s * s
         return WGS84_A * (1.0 - WGS84_E2) / w**1.5, WGS84_A / math.sqrt(w)
 
+    def as_list(self) -> list[float]:
+        return [self.lat, self.lon, self.alt]
+
 
 DEFAULT_ORIGIN = Origin(41.185, -8.704)  # Porto de Leixoes
+
+
+def _checked(values: list[float]) -> str | None:
+    """Why `values` is not [lat, lon(, alt)] in degrees and metres, or None."""
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+        return "expected LAT,LON in degrees"
+    if not -89.0 <= values[0] <= 89.0 or not -180.0 <= values[1] <= 180.0:
+        return "latitude in [-89, 89], longitude in [-180, 180]"
+    return None
 
 
 def parse_origin(text: str) -> Origin:
@@ -42,11 +54,27 @@ def parse_origin(text: str) -> Origin:
         values = [float(p) for p in parts]
     except ValueError:
         raise ShoalError(f"--origin {text!r}: expected LAT,LON in degrees") from None
-    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
-        raise ShoalError(f"--origin {text!r}: expected LAT,LON in degrees")
-    if not -89.0 <= values[0] <= 89.0 or not -180.0 <= values[1] <= 180.0:
-        raise ShoalError(f"--origin {text!r}: latitude in [-89, 89], longitude in [-180, 180]")
+    problem = _checked(values)
+    if problem:
+        raise ShoalError(f"--origin {text!r}: {problem}")
     return Origin(*values)
+
+
+def origin_of(scenario: dict, override: str | None = None) -> Origin:
+    """The run's origin: `override` (an --origin LAT,LON[,ALT]) else the scenario's
+    world.origin [lat, lon, alt] (docs/scenarios.md)."""
+    if override:
+        return parse_origin(override)
+    values = [float(v) for v in scenario.get("world", {}).get("origin", DEFAULT_ORIGIN.as_list())]
+    problem = _checked(values)
+    if problem:
+        raise ScenarioError("world.origin", f"{values!r}: {problem}")
+    return Origin(*values)
+
+
+def origin_text(origin: Origin) -> str:
+    """LAT,LON,ALT as --origin takes it (repr: exact round trip)."""
+    return f"{origin.lat!r},{origin.lon!r},{origin.alt!r}"
 
 
 def geodetic_from_local(x: float, y: float, origin: Origin) -> tuple[float, float]:
