@@ -6,6 +6,9 @@ each recorded item goes on the channel of its original key, so the file is the s
 key had been subscribed to, at one message per tick instead of one per vehicle
 (docs/performance.md).
 
+The file stands alone: metadata "shoal" (run id, scenario, seed, mode, Shoal version, wall
+start, geodetic origin) and the resolved scenario as the attachment scenario.toml.
+
 Channels: every key (topic = the Zenoh key, message encoding "msgpack", no schema;
 undecodable payloads are kept too), plus json channels with Foxglove schemas from
 shoal.foxglove.FoxgloveConverter. log_time is sim time (ns): the message's own `t`, else the
@@ -14,17 +17,39 @@ latest clock. On stop it drains what is still arriving, then closes the file wit
 
 from __future__ import annotations
 
+import datetime as dt
 import time
 from pathlib import Path
+from typing import Any
 
+import tomli_w
 from mcap.writer import CompressionType, Writer
 
+import shoal
 from proto import Clock, Command, DecodeError, TickRecord, decode, encode, key_class
 from shoal.foxglove import FoxgloveConverter, JsonChannels
+from shoal.mavlink.geo import origin_of, origin_text
 from shoal.node import Node
 
 QUIET_S = 0.3  # on stop: finish once nothing arrived for this long
 DRAIN_CAP_S = 10.0
+
+
+def run_metadata(run_id: str, scenario: dict[str, Any], wall_ns: int) -> dict[str, str]:
+    """The MCAP metadata record "shoal" (strings only)."""
+    start = dt.datetime.fromtimestamp(wall_ns / 1e9, dt.UTC).isoformat(timespec="milliseconds")
+    return {"run_id": run_id, "scenario": str(scenario["name"]),
+            "seed": str(scenario["run"]["seed"]), "mode": str(scenario["run"]["mode"]),
+            "duration_s": repr(float(scenario["run"]["duration"])),
+            "shoal_version": shoal.__version__, "wall_start": start,
+            "origin": origin_text(origin_of(scenario))}
+
+
+def write_header(writer: Writer, run_id: str, scenario: dict[str, Any], wall_ns: int) -> None:
+    """What makes the file stand alone: the metadata record and the resolved scenario."""
+    writer.add_metadata("shoal", run_metadata(run_id, scenario, wall_ns))
+    writer.add_attachment(create_time=wall_ns, log_time=0, name="scenario.toml",
+                          media_type="application/toml", data=tomli_w.dumps(scenario).encode())
 
 
 class Recorder:
@@ -32,7 +57,8 @@ class Recorder:
         self.node = node
         self.fh = open(path, "wb")
         self.writer = Writer(self.fh, compression=CompressionType.ZSTD, chunk_size=256 * 1024)
-        self.writer.start(profile="", library="shoal")
+        self.writer.start(profile="", library=f"shoal {shoal.__version__}")
+        write_header(self.writer, node.keys.run, node.scenario, time.time_ns())
         self.json = JsonChannels(self.writer)
         self.foxglove = FoxgloveConverter(node.scenario) if node.scenario["recorder"]["foxglove"] \
             else None

@@ -26,9 +26,10 @@ def segments(run_dir: Path) -> list[Path]:
     return [p for _, p in sorted(found)]
 
 
-def read_segment(path: Path) -> tuple[list[Any], list[Any], list[Any], bool]:
-    """(schemas, channels, messages, complete) of one segment, up to its last whole chunk."""
-    schemas, channels, messages, complete = [], [], [], False
+def read_segment(path: Path) -> tuple[list[Any], list[Any], list[Any], bool, list[Any]]:
+    """(schemas, channels, messages, complete, metadata and attachments) of one segment, up to
+    its last whole chunk."""
+    schemas, channels, messages, complete, extras = [], [], [], False, []
     with open(path, "rb") as fh:
         try:
             for rec in StreamReader(fh, skip_magic=False).records:
@@ -39,11 +40,13 @@ def read_segment(path: Path) -> tuple[list[Any], list[Any], list[Any], bool]:
                     channels.append(rec)
                 elif kind == "Message":
                     messages.append(rec)
+                elif kind in ("Metadata", "Attachment"):
+                    extras.append(rec)
                 elif kind == "Footer":
                     complete = True
         except Exception:  # the cut-off tail of a crashed writer
             pass
-    return schemas, channels, messages, complete
+    return schemas, channels, messages, complete, extras
 
 
 def recover(run_dir: Path) -> dict[str, Any]:
@@ -59,8 +62,11 @@ def recover(run_dir: Path) -> dict[str, Any]:
         schema_ids: dict[tuple, int] = {}
         channel_ids: dict[tuple, int] = {}
         merged = []
+        extras: dict[tuple[str, str], Any] = {}  # the first segment's, by kind and name
         for part in parts:
-            schemas, channels, messages, complete = read_segment(part)
+            schemas, channels, messages, complete, found = read_segment(part)
+            for rec in found:
+                extras.setdefault((type(rec).__name__, rec.name), rec)
             smap = {0: 0}
             for s in schemas:
                 k = (s.name, s.encoding, bytes(s.data))
@@ -78,6 +84,12 @@ def recover(run_dir: Path) -> dict[str, Any]:
             merged.extend(kept)
             report["segments"].append({"file": part.name, "messages": len(kept),
                                        "complete": complete})
+        for (kind, _name), rec in extras.items():
+            if kind == "Metadata":
+                writer.add_metadata(rec.name, dict(rec.metadata))
+            else:
+                writer.add_attachment(rec.create_time, rec.log_time, rec.name, rec.media_type,
+                                      rec.data)
         merged.sort(key=lambda x: x[0])
         for log_time, cid, m in merged:
             writer.add_message(cid, log_time=log_time, data=m.data, publish_time=m.publish_time)

@@ -25,6 +25,7 @@ from proto import (
     encode,
 )
 from shoal.foxglove import FoxgloveConverter, JsonChannels
+from shoal.recorder import write_header
 from shoal.scenario import dump, load
 
 SCENARIO = """
@@ -81,6 +82,7 @@ def write_run(run_dir: Path, duration: float = 6.0, rate: float = 10.0,
     with open(run_dir / "run.mcap", "wb") as fh:
         writer = Writer(fh, chunk_size=chunk_size)
         writer.start(profile="", library="shoal-test")
+        write_header(writer, RUN, scenario, 1_700_000_000_000_000_000)
         raw: dict[str, int] = {}
         json_channels = JsonChannels(writer)
         wall = 1_700_000_000_000_000_000
@@ -129,6 +131,7 @@ def write_run(run_dir: Path, duration: float = 6.0, rate: float = 10.0,
         writer.finish()
     (run_dir / "summary.json").write_text(json.dumps({
         "run": RUN, "scenario": "synthetic", "duration": duration,
-        "vehicles": {str(v): {"path_error_rms": 0.1 * v, "steady_path_error_max": 0.05 * v,
-                              "qp_solve_us_p99": 30.0} for v in (1, 2, 3)}}))
+        "vehicles": [{"id": v, "path_error_final": 0.01 * v, "path_error_steady_mean": 0.05 * v,
+                      "path_error_max": 0.5 * v, "chattering": {"v": 0.001 * v}}
+                     for v in (1, 2, 3)]}))  # the shape of shoal.summary (docs/summary.md)
     return counts

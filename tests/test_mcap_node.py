@@ -5,9 +5,11 @@ of a short run of every scenario in scenarios/ (e2e)."""
 
 from __future__ import annotations
 
+import datetime as dt
 import json
 import shutil
 import subprocess
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -15,7 +17,9 @@ from fleet import SCENARIOS, run_fleet
 from mcap.reader import make_reader
 from synthetic_run import RUN, write_run
 
+import shoal
 from shoal.foxglove import SCHEMAS
+from shoal.recover import recover
 from shoal.scenario import load
 
 NODE_DIR = Path(__file__).parent / "node"
@@ -71,6 +75,29 @@ def test_node_reader_sees_the_channels_schemas_and_counts_python_wrote(tmp_path,
     vehicle = channels["/scene/vehicle/1"]["first"]["entities"][0]
     assert len(vehicle["arrows"]) == 1 and vehicle["lines"][0]["type"] == 1  # barrier loop
     assert channels["/events"]["first"]["message"] == "run started"
+    tf = channels["/tf"]["first"]["transforms"]
+    assert [(f["parent_frame_id"], f["child_frame_id"]) for f in tf] == [
+        ("world", f"vehicle/{vid}") for vid in (1, 2, 3)]
+    assert channels["/vehicle/2/fix"]["first"]["frame_id"] == "vehicle/2"
+
+
+def check_stands_alone(seen: dict, run_id: str, scenario: dict) -> None:
+    """The metadata record and the scenario attachment, as the Node reader decoded them."""
+    meta = seen["metadata"]["shoal"]
+    assert meta["run_id"] == run_id and meta["scenario"] == scenario["name"]
+    assert (meta["seed"], meta["mode"]) == (str(scenario["run"]["seed"]), scenario["run"]["mode"])
+    assert meta["shoal_version"] == shoal.__version__
+    assert meta["origin"] == ",".join(repr(float(v)) for v in scenario["world"]["origin"])
+    assert dt.datetime.fromisoformat(meta["wall_start"]).tzinfo is not None
+    [att] = seen["attachments"]
+    assert (att["name"], att["media_type"]) == ("scenario.toml", "application/toml")
+    assert tomllib.loads(att["text"]) == scenario  # the resolved scenario, every default in
+
+
+def test_node_reader_sees_the_metadata_and_the_scenario_attachment(tmp_path, node_reader):
+    write_run(tmp_path)
+    seen = read_with_node(node_reader, tmp_path / "run.mcap")
+    check_stands_alone(seen, RUN, load(tmp_path / "scenario.toml", features=False))
 
 
 def python_counts(mcap: Path) -> dict[str, int]:
@@ -117,3 +144,14 @@ def test_real_recording_of_every_scenario_opens_in_the_node_reader(tmp_path, nod
     run_id = json.loads((run.run_dir / "run.json").read_text())["run_id"]
     if f"shoal/{run_id}/events" in channels:  # events exist: they are Foxglove logs too
         assert schema_of["/events"] == "foxglove.Log"
+    assert schema_of["/tf"] == "foxglove.FrameTransforms"
+    check_stands_alone(seen, run_id, load(run.run_dir / "scenario.toml", features=False))
+
+
+def test_a_recovered_recording_keeps_the_metadata_and_the_attachment(tmp_path, node_reader):
+    write_run(tmp_path, chunk_size=4096)
+    data = (tmp_path / "run.mcap").read_bytes()
+    (tmp_path / "run.mcap").write_bytes(data[: len(data) // 2])  # a crashed recorder's file
+    recover(tmp_path)
+    seen = read_with_node(node_reader, tmp_path / "run.mcap")
+    check_stands_alone(seen, RUN, load(tmp_path / "scenario.toml", features=False))

@@ -1,6 +1,7 @@
 // Independent MCAP reader (npm @mcap/core) for Shoal's tests: prints one JSON object with every
 // channel (topic, message encoding, schema name and encoding), its message count from reading
-// every message (CRCs validated by the reader), and the first json message of each json channel.
+// every message (CRCs validated by the reader), the first json message of each json channel, the
+// metadata records (name -> {key: value}) and the attachments (name, media type, text).
 // Usage: node read_mcap.mjs FILE.mcap
 import { open } from "node:fs/promises";
 import { McapIndexedReader } from "@mcap/core";
@@ -39,11 +40,22 @@ try {
       ch.first = JSON.parse(new TextDecoder().decode(msg.data));
     }
   }
+  const metadata = {};
+  for await (const record of reader.readMetadata()) {
+    metadata[record.name] = Object.fromEntries(record.metadata);
+  }
+  const attachments = [];
+  for await (const a of reader.readAttachments()) {
+    attachments.push({ name: a.name, media_type: a.mediaType,
+                       text: new TextDecoder().decode(a.data) });
+  }
   const stats = reader.statistics;
   console.log(JSON.stringify({
     channels: Object.values(channels),
     message_count: stats ? Number(stats.messageCount) : null,
     ordered,
+    metadata,
+    attachments,
   }));
 } finally {
   await handle.close();
