@@ -1,11 +1,13 @@
 """One HTML page per run: the figures of shoal/plots.py and the summary table (summary.json).
 
 Reads only RUN_DIR/run.mcap, RUN_DIR/summary.json and RUN_DIR/scenario.toml; writes
-RUN_DIR/plots/*.png and RUN_DIR/report.html (images referenced relatively).
+RUN_DIR/plots/*.png and RUN_DIR/report.html, one self-contained file (the figures embedded as
+base64 data URIs) that can be mailed or attached on its own.
 """
 
 from __future__ import annotations
 
+import base64
 import html
 import json
 from pathlib import Path
@@ -52,12 +54,14 @@ def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 
 def summary_tables(summary: dict[str, Any]) -> str:
-    """Per-vehicle metrics (summary['vehicles'][id][metric]) as one table, the rest as rows."""
+    """Per-vehicle metrics (summary['vehicles'], a list of rows with an 'id', docs/summary.md)
+    as one table, one row per vehicle; the rest as rows."""
     parts = []
     vehicles = summary.get("vehicles")
-    if isinstance(vehicles, dict) and all(isinstance(v, dict) for v in vehicles.values()):
-        rows = {vid: _flatten(m) for vid, m in vehicles.items()}
-        cols = sorted({c for r in rows.values() for c in r})
+    if isinstance(vehicles, list) and all(isinstance(v, dict) for v in vehicles):
+        rows = {v.get("id", i + 1): _flatten({k: x for k, x in v.items() if k != "id"})
+                for i, v in enumerate(vehicles)}
+        cols = list(dict.fromkeys(c for r in rows.values() for c in r))  # summary's order
         head = "".join(f"<th>{html.escape(c)}</th>" for c in cols)
         body = "".join(f"<tr><th>{html.escape(str(vid))}</th>"
                        + "".join(f"<td>{_fmt(r.get(c, ''))}</td>" for c in cols) + "</tr>"
@@ -81,6 +85,10 @@ def _events(rec: Recording) -> str:
             f"<th>text</th></tr>{rows}</table>")
 
 
+def _data_uri(png: Path) -> str:
+    return "data:image/png;base64," + base64.b64encode(png.read_bytes()).decode("ascii")
+
+
 def write_report(run_dir: Path) -> Path:
     rec = load_recording(run_dir)
     scenario = load_scenario(run_dir)
@@ -88,7 +96,7 @@ def write_report(run_dir: Path) -> Path:
     pngs = write_plots(rec, scenario, run_dir / "plots")
     name = html.escape(str(scenario.get("name") or summary.get("scenario") or run_dir.name))
     figures = "\n".join(
-        f'<figure><img src="plots/{p.name}" alt="{p.stem}"><figcaption>'
+        f'<figure><img src="{_data_uri(p)}" alt="{p.stem}"><figcaption>'
         f"{TITLES.get(p.stem, p.stem)}</figcaption></figure>" for p in pngs)
     note = ("<p><b>The recording was not finished; it was read up to its last complete "
             "chunk.</b></p>" if rec.truncated else "")

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import base64
+import re
+
 import numpy as np
 import pytest
 from synthetic_run import pose, write_run
@@ -56,13 +59,25 @@ def test_plot_skips_figures_without_data(tmp_path):
         "trajectories", "path_error", "controls", "path_variables"}  # gamma from PathInfo
 
 
-def test_report_has_the_summary_table_and_every_figure(run_dir):
+def vehicle_rows(page: str) -> dict[str, list[str]]:
+    """vehicle id -> the cells of its row in the report's per-vehicle table."""
+    table = page.split("<tr><th>vehicle</th>", 1)[1].split("</table>", 1)[0]
+    rows = re.findall(r"<tr><th>([^<]*)</th>(.*?)</tr>", table)
+    return {vid: re.findall(r"<td>([^<]*)</td>", cells) for vid, cells in rows}
+
+
+def test_report_is_one_file_with_every_vehicle_metric_and_figure(run_dir):
     assert main(["report", str(run_dir)]) == 0
     page = (run_dir / "report.html").read_text()
-    for name in ALL:
-        assert f'src="plots/{name}.png"' in page
-        assert (run_dir / "plots" / f"{name}.png").exists()
-    assert "path_error_rms" in page and "<th>2</th>" in page
+    images = re.findall(r'<img src="data:image/png;base64,([^"]+)" alt="([^"]+)">', page)
+    assert {alt for _, alt in images} == ALL and "plots/" not in page  # nothing to fetch
+    assert all(base64.b64decode(data)[:8] == b"\x89PNG\r\n\x1a\n" for data, _ in images)
+    header = page.split("<tr><th>vehicle</th>", 1)[1].split("</tr>", 1)[0]
+    assert re.findall(r"<th>([^<]*)</th>", header) == [
+        "path_error_final", "path_error_steady_mean", "path_error_max", "chattering.v"]
+    rows = vehicle_rows(page)
+    assert sorted(rows) == ["1", "2", "3"]  # summary["vehicles"] is a list of rows with an id
+    assert rows["2"] == ["0.02", "0.1", "1", "0.002"]
     assert "QP infeasible, fallback" in page
 
 
