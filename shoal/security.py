@@ -11,8 +11,10 @@ here from the scenario, decides which user may put on which key (default deny):
     bridge, launcher   control, events
     recorder     events
 
-Everyone may subscribe, query and hold liveliness tokens under shoal/<run>/**, and the router
-forwards (egress) every put. Credentials are generated per run (secrets.token_urlsafe) into
+Everyone may subscribe and query under shoal/<run>/**; each user may declare only its own
+liveliness token (world alive/world/0, agent-<id> alive/agent/<id>, supervisor, recorder, bridge
+alive/bridge/mavlink or foxglove): agent 1 cannot make the fleet believe vehicle 2 is alive. The router forwards
+(egress) every put and token. Credentials are generated per run (secrets.token_urlsafe) into
 RUN_DIR/credentials/ (directory 0700, files 0600) or read from a `user:password` file.
 """
 
@@ -27,7 +29,7 @@ from typing import Any
 
 from shoal.errors import ShoalError
 
-NON_PUT = ["declare_subscriber", "declare_queryable", "query", "reply", "liveliness_token",
+NON_PUT = ["declare_subscriber", "declare_queryable", "query", "reply",
            "declare_liveliness_subscriber", "liveliness_query"]
 
 
@@ -55,6 +57,16 @@ def put_keys(user: str, run: str) -> list[str]:
     return [f"{root}/{k}" for k in [*own, "events"]]
 
 
+def token_keys(user: str, run: str) -> list[str]:
+    """The liveliness tokens `user` may declare: its own (no one speaks for another)."""
+    root = f"shoal/{run}/alive"
+    own = {"world": ["world/0"], "supervisor": ["supervisor/0"], "recorder": ["recorder/0"],
+           "bridge": ["bridge/mavlink", "bridge/foxglove"], "launcher": []}.get(user)
+    if own is None:
+        own = [f"agent/{user.removeprefix('agent-')}"]
+    return [f"{root}/{k}" for k in own]
+
+
 def acl_config(run: str, users: list[str]) -> dict[str, Any]:
     """The router's `access_control` table (Zenoh 1.x shape)."""
     root = f"shoal/{run}/**"
@@ -62,7 +74,7 @@ def acl_config(run: str, users: list[str]) -> dict[str, Any]:
         {"id": "fleet-declare", "permission": "allow", "flows": ["ingress", "egress"],
          "messages": NON_PUT, "key_exprs": [root]},
         {"id": "fleet-forward", "permission": "allow", "flows": ["egress"],
-         "messages": ["put", "delete"], "key_exprs": [root]},
+         "messages": ["put", "delete", "liveliness_token"], "key_exprs": [root]},
     ]
     subjects: list[dict[str, Any]] = [{"id": "fleet", "usernames": list(users)}]
     policies: list[dict[str, Any]] = [{"rules": ["fleet-declare", "fleet-forward"],
@@ -70,8 +82,13 @@ def acl_config(run: str, users: list[str]) -> dict[str, Any]:
     for u in users:
         rules.append({"id": f"put-{u}", "permission": "allow", "flows": ["ingress"],
                       "messages": ["put"], "key_exprs": put_keys(u, run)})
+        own_rules = [f"put-{u}"]
+        if tokens := token_keys(u, run):
+            rules.append({"id": f"token-{u}", "permission": "allow", "flows": ["ingress"],
+                          "messages": ["liveliness_token"], "key_exprs": tokens})
+            own_rules.append(f"token-{u}")
         subjects.append({"id": f"user-{u}", "usernames": [u]})
-        policies.append({"rules": [f"put-{u}"], "subjects": [f"user-{u}"]})
+        policies.append({"rules": own_rules, "subjects": [f"user-{u}"]})
     return {"enabled": True, "default_permission": "deny", "rules": rules,
             "subjects": subjects, "policies": policies}
 

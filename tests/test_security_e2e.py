@@ -59,6 +59,40 @@ def test_wrong_credentials_and_foreign_keys_get_nothing_through(tmp_path):
     assert s["messages"]["by_class"]["malformed_dropped"] == {"cmd": 20}
 
 
+def test_no_one_declares_another_vehicles_liveliness(tmp_path):
+    """agent-1's token for vehicle 2 (or a vehicle 9 that does not exist) is refused at the
+    router, so no process sees it; a token the user may declare goes through (the control)."""
+    out = tmp_path / "run"
+    from shoal.transport import free_port
+
+    # with a MAVLink bridge (to a port nobody reads): its user has tokens of its own kind
+    proc = start_fleet(out, "--router", "--duration", "100000", "--mavlink",
+                       f"udpout:127.0.0.1:{free_port()}")
+    try:
+        info = run_info(out)
+        alive = f"shoal/{info['run_id']}/alive"
+        events: list[tuple[str, bool]] = []
+        watch = wait_for(lambda: _try(lambda: _session(info, out, "launcher")), "the router")
+        watch.watch_alive(f"{alive}/**", lambda k, up: events.append((k, up)))
+        wait_for(lambda: (f"{alive}/agent/2", True) in events, "the fleet's own tokens")
+        agent1 = _session(info, out, "agent-1")
+        agent1.token(f"{alive}/agent/9")  # a vehicle that is not there
+        agent1.token(f"{alive}/world/0")  # a second world
+        bridge = _session(info, out, "bridge")
+        bridge.token(f"{alive}/bridge/foxglove")  # a bridge's key (none runs here): allowed
+        wait_for(lambda: (f"{alive}/bridge/foxglove", True) in events, "the allowed token")
+        # the control token went through the same router after the refused ones were declared
+        assert (f"{alive}/agent/9", True) not in events
+        assert [e for e in events if e[0] == f"{alive}/world/0"] == [(f"{alive}/world/0", True)]
+        agent1.close()
+        bridge.close()
+        stderr = stop_fleet(watch, info["run_id"], proc)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, stderr
+
+
 def _try(make):
     try:
         return make()
