@@ -1,12 +1,16 @@
 """Vessel safety filter (thesis sec. 4.1): PF law (2.28) + (4.1) on the planner's B-spline,
-filtered by the obstacle CBF QP (4.5).
+filtered by the obstacle CBF QP (4.5), its rows robust to the sea (shoal/control/robust_cbf.py).
 
 Obstacles arrive as bounding-box corners (obs.obstacles); each is fitted with an ellipse of
 fixed axis ratio (remark, Fig. 4.2) and grown so that keeping the controlled point p_eps out of
 it keeps the whole body ellipse out of the obstacle's ellipse (`inflate` by the body's reach
-from p_eps: a + |eps_x - body_offset|). On every new obstacle id, and on reaching a goal, the
-planner draws a new B-spline from p_eps to the current goal and gamma is reset to 0.
-After the last goal the vessel stops. Config keys: docs/safety.md.
+from p_eps: a + |eps_x - body_offset|), and by the autopilot lag's reach tau V: the rows keep
+the look-ahead point q = p_eps + tau R Delta_eps nu out, which is within tau V of p_eps. Each
+obstacle's row uses the sampled-data margin m = T L2 / (2 beta) of its grown ellipse
+(`robust_obstacle_l2`), computed when the obstacle is fitted. On every new obstacle id, and on
+reaching a goal, the planner draws a new B-spline from p_eps to the current goal (around the
+grown ellipses) and gamma is reset to 0. After the last goal the vessel stops.
+Config keys: docs/safety.md.
 """
 
 from __future__ import annotations
@@ -17,9 +21,11 @@ import numpy as np
 
 from agents.controller import ControlOutput, Observation, QPReport, param
 from agents.controllers import controller_params
-from shoal.control.cbf import obstacle_rows, safety_filter
+from shoal.control.cbf import BarrierRow, safety_filter
 from shoal.control.pf import offset_point, path_variable_rate, pf_error, pf_law
 from shoal.control.planner import inflate, plan_path
+from shoal.control.robust_cbf import SeaBounds, lag_reach, robust_obstacle_l2, robust_obstacle_row
+from shoal.control.sampled_margin import sampled_margin
 from shoal.errors import ScenarioError
 from shoal.geometry.body import vehicle_body
 from shoal.geometry.ellipse import Ellipse, fit_to_box
@@ -39,6 +45,9 @@ def read_goals(vehicle: dict[str, Any], key: str) -> list[np.ndarray]:
     return out
 
 
+SEA_KEYS = ("d_v_bound", "d_omega_bound", "position_error", "heading_error", "autopilot_tau")
+
+
 class SafetyFilter:
     # whose PathInfo this controller uses: nobody's (the vehicle process subscribes to none)
     path_sources: frozenset[int] | None = frozenset()
@@ -52,7 +61,6 @@ class SafetyFilter:
         self.v_d = param(p, "v_d", 1.0, pk)
         self.k_e = param(p, "k_e", 0.5, pk)
         self.beta = param(p, "beta", 1.0, pk)
-        self.h_margin = param(p, "h_margin", 0.01, pk)  # sampled-data offset (cbf.py)
         self.margin = param(p, "margin", 2.0, pk)
         self.goal_radius = param(p, "goal_radius", 2.0, pk)
         self.use_planner = param(p, "planner", True, pk)
@@ -67,16 +75,31 @@ class SafetyFilter:
             raise ScenarioError(f"{pk}.eps", "sec. 4.1 uses eps_y = 0")
         if not 0 < self.ratio <= 1:
             raise ScenarioError(f"{pk}.axis_ratio", "must be in (0, 1]")
-        if self.h_margin < 0:
-            raise ScenarioError(f"{pk}.h_margin", "must be >= 0")
         for name in ("beta", "goal_radius"):
             if not getattr(self, name) > 0:
                 raise ScenarioError(f"{pk}.{name}", "must be positive")
+        sea = [param(p, name, 0.0, pk) for name in SEA_KEYS]
+        for name, value in zip(SEA_KEYS, sea, strict=True):
+            if value < 0:
+                raise ScenarioError(f"{pk}.{name}", "must be >= 0")
+        self.sea = SeaBounds(*sea)  # what the rows are robust to (docs/safety.md)
+        self.period = 1.0 / float(scenario["run"]["control_rate"])
+        self.v_abs = float(max(abs(v_min), abs(v_max)))
+        self.omega_abs = float(w_max)
+        if not v_min <= 0 <= v_max:
+            raise ScenarioError(f"{pk}.v_min", "the input box must hold v = 0 (the autopilot's "
+                                "velocity state starts at rest and stays in the box)")
+        try:
+            sampled_margin(self.period, self.beta, 0.0)
+        except ValueError as exc:
+            raise ScenarioError(f"{pk}.beta", str(exc)) from None
         body = vehicle_body(vehicle, scenario, key)
         self.reach = float(body.axes[0] + abs(self.eps[0] - body.offset))
+        self.lag_reach = lag_reach(self.sea.tau, self.v_abs, self.omega_abs, float(self.eps[0]))
         self.goals = read_goals(vehicle, key)
         self.goal_index = 0
         self.obstacles: dict[int, Ellipse] = {}
+        self.margins: dict[int, float] = {}  # per obstacle: m = T L2 / (2 beta)
         start = np.asarray(vehicle["start"], float)
         self.path = self._plan(offset_point(start, self.eps))
         self.gamma = 0.0
@@ -89,15 +112,29 @@ class SafetyFilter:
         obstacles = list(self.obstacles.values()) if self.use_planner else []
         return plan_path(p_from, goal, obstacles, self.margin).path
 
-    def _fit(self, corners: np.ndarray) -> Ellipse:
-        return inflate(fit_to_box(corners, self.ratio), self.reach)
+    def _fit(self, corners: np.ndarray) -> tuple[Ellipse, float]:
+        """The grown ellipse of a box and its sampled-data margin (docs/safety.md)."""
+        e = inflate(fit_to_box(corners, self.ratio), self.reach + self.lag_reach)
+        l2 = robust_obstacle_l2(self.period, self.v_abs, float(self.u_max[0] - self.u_min[0]),
+                                self.omega_abs, float(self.eps[0]), float(min(e.axes)), self.sea)
+        return e, sampled_margin(self.period, self.beta, l2)
+
+    def _rows(self, pose: np.ndarray, vel: np.ndarray) -> list[BarrierRow]:
+        """(4.3)-(4.5) at the look-ahead point, tightened (robust_cbf.robust_obstacle_row)."""
+        rows = []
+        for oid, e in self.obstacles.items():
+            a, b, h = robust_obstacle_row(pose, vel, float(self.eps[0]), e.center, e.H,
+                                          self.beta, self.margins[oid], self.sea, self.v_abs,
+                                          self.omega_abs)
+            rows.append(BarrierRow(a, b, h, oid, "obstacle"))
+        return rows
 
     def step(self, obs: Observation) -> ControlOutput:
         pose = np.asarray(obs.pose, float)
         p_eps = offset_point(pose, self.eps)
         new_ids = set(obs.obstacles) - set(self.obstacles)
         for oid, corners in obs.obstacles.items():
-            self.obstacles[oid] = self._fit(corners)
+            self.obstacles[oid], self.margins[oid] = self._fit(corners)
         done = self.goal_index >= len(self.goals)
         if not done and np.hypot(*(p_eps - self.goals[self.goal_index])) <= self.goal_radius:
             self.goal_index += 1
@@ -115,8 +152,7 @@ class SafetyFilter:
         else:
             gamma_dot = path_variable_rate(e, pose[2], grad, self.v_d, self.k_e)  # (4.1)
             u_nom = pf_law(e, pose[2], grad, gamma_dot, self.kp, self.eps)  # (2.28)
-        rows = obstacle_rows(pose, self.eps, self.obstacles, self.beta,
-                             self.h_margin)  # (4.3)-(4.5)
+        rows = self._rows(pose, np.asarray(obs.vel, float))
         out = safety_filter(u_nom, rows, self.u_min, self.u_max)
         values = {"path_error": float(np.hypot(*e)), "goals_reached": float(self.goal_index),
                   "replans": float(self.replans)}

@@ -1,6 +1,9 @@
 """The pre-optimisation controller-step implementation (lane and pair barriers, the QP wrapper,
 the CBF/CPF/MPF math and the controllers that use them), copied unchanged at commit e039210
 except for relative imports and one later fix made in both (the rotating CLF's QP rows scaled to
-unit norm, shoal/equilibria/controllers.py). Kept as the equivalence reference of
-tests/test_controller_speedups.py and the "before" column of benchmarks/controllers.py; not
-used by Shoal itself."""
+unit norm, shoal/equilibria/controllers.py) and one change of law made in both (the safety
+filter's obstacle rows use each obstacle's sampled-data margin m = T L2 / (2 beta) of
+shoal/control/sampled_margin.py instead of the constant h_margin = 0.01; the reference has no
+disturbance, noise or lag terms, which are 0 in the benchmark case). Kept as the equivalence
+reference of tests/test_controller_speedups.py and the "before" column of
+benchmarks/controllers.py; not used by Shoal itself."""

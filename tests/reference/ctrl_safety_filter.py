@@ -18,6 +18,7 @@ import numpy as np
 from agents.controller import ControlOutput, Observation, QPReport, param
 from agents.controllers import controller_params
 from shoal.control.planner import inflate, plan_path
+from shoal.control.sampled_margin import obstacle_l2, sampled_margin
 from shoal.errors import ScenarioError
 from shoal.geometry.body import vehicle_body
 from shoal.geometry.paths import BSplinePath
@@ -50,7 +51,6 @@ class SafetyFilter:
         self.v_d = param(p, "v_d", 1.0, pk)
         self.k_e = param(p, "k_e", 0.5, pk)
         self.beta = param(p, "beta", 1.0, pk)
-        self.h_margin = param(p, "h_margin", 0.01, pk)  # sampled-data offset (cbf.py)
         self.margin = param(p, "margin", 2.0, pk)
         self.goal_radius = param(p, "goal_radius", 2.0, pk)
         self.use_planner = param(p, "planner", True, pk)
@@ -65,8 +65,10 @@ class SafetyFilter:
             raise ScenarioError(f"{pk}.eps", "sec. 4.1 uses eps_y = 0")
         if not 0 < self.ratio <= 1:
             raise ScenarioError(f"{pk}.axis_ratio", "must be in (0, 1]")
-        if self.h_margin < 0:
-            raise ScenarioError(f"{pk}.h_margin", "must be >= 0")
+        # the sampled-data margin of each obstacle, m = T L2 / (2 beta) (sampled_margin.py),
+        # instead of the former constant h_margin = 0.01 (tests/reference/__init__.py)
+        self.period = 1.0 / float(scenario["run"]["control_rate"])
+        self.v_abs, self.omega_abs = float(max(abs(v_min), abs(v_max))), float(w_max)
         for name in ("beta", "goal_radius"):
             if not getattr(self, name) > 0:
                 raise ScenarioError(f"{pk}.{name}", "must be positive")
@@ -89,6 +91,10 @@ class SafetyFilter:
 
     def _fit(self, corners: np.ndarray) -> Ellipse:
         return inflate(fit_to_box(corners, self.ratio), self.reach)
+
+    def _margin(self, e: Ellipse) -> float:
+        return sampled_margin(self.period, self.beta, obstacle_l2(
+            self.period, self.v_abs, self.omega_abs, float(self.eps[0]), float(min(e.axes))))
 
     def step(self, obs: Observation) -> ControlOutput:
         pose = np.asarray(obs.pose, float)
@@ -113,8 +119,9 @@ class SafetyFilter:
         else:
             gamma_dot = path_variable_rate(e, pose[2], grad, self.v_d, self.k_e)  # (4.1)
             u_nom = pf_law(e, pose[2], grad, gamma_dot, self.kp, self.eps)  # (2.28)
-        rows = obstacle_rows(pose, self.eps, self.obstacles, self.beta,
-                             self.h_margin)  # (4.3)-(4.5)
+        rows = [row for oid, e in self.obstacles.items()  # (4.3)-(4.5)
+                for row in obstacle_rows(pose, self.eps, {oid: e}, self.beta,
+                                         self._margin(e))]
         out = safety_filter(u_nom, rows, self.u_min, self.u_max)
         values = {"path_error": float(np.hypot(*e)), "goals_reached": float(self.goal_index),
                   "replans": float(self.replans)}
