@@ -17,6 +17,7 @@ Topics (docs/operations.md):
     /scene/target/<id>         foxglove.SceneUpdate   the target's pose
     /scene/obstacles           foxglove.SceneUpdate   detected boxes and fitted ellipses
     /events                    foxglove.Log           Event messages
+    /priorities                shoal.Priorities       the supervisor's priority vector
 
 Each scene topic's latest message holds the full state of what it draws, so a seek in
 Foxglove (which replays the latest message per topic) shows everything.
@@ -39,6 +40,7 @@ from proto import (
     Message,
     Obstacles,
     PathInfo,
+    Priorities,
     TargetState,
     VehicleState,
 )
@@ -117,6 +119,10 @@ SCHEMAS: dict[str, dict[str, Any]] = {
                 "description": "named scalars of the controller (path_error, gamma, ...)"},
         qp_status={"type": "string"}, qp_solve_us=_N, active=_arr({"type": "integer"}),
         active_gamma=_arr({"type": "integer"})),
+    "shoal.Priorities": _obj(
+        "shoal.Priorities", timestamp=_TIME, seq={"type": "integer"},
+        priorities={"type": "object", "additionalProperties": {"type": "integer"},
+                    "description": "vehicle id -> priority (larger is higher)"}),
 }
 
 
@@ -177,6 +183,22 @@ def _sphere(x: float, y: float, size: float, rgb: tuple[float, float, float],
 def _text(x: float, y: float, text: str) -> dict[str, Any]:
     return {"pose": _pose(x, y + 1.5), "billboard": True, "font_size": 14.0,
             "scale_invariant": True, "color": _color((1.0, 1.0, 1.0)), "text": text}
+
+
+def topics_of(scenario: dict[str, Any]) -> list[tuple[str, str]]:
+    """(topic, schema name) of every channel a run of `scenario` can have."""
+    out = [("/tf", "foxglove.FrameTransforms"), ("/scene/map", "foxglove.SceneUpdate"),
+           ("/scene/obstacles", "foxglove.SceneUpdate"), ("/events", "foxglove.Log"),
+           ("/priorities", "shoal.Priorities")]
+    for v in scenario.get("vehicles", []):
+        vid = int(v["id"])
+        out += [(f"/vehicle/{vid}/pose", "foxglove.PoseInFrame"),
+                (f"/vehicle/{vid}/fix", "foxglove.LocationFix"),
+                (f"/vehicle/{vid}/diagnostics", "shoal.Diagnostics"),
+                (f"/scene/vehicle/{vid}", "foxglove.SceneUpdate")]
+    out += [(f"/scene/target/{int(t.get('id', i + 1))}", "foxglove.SceneUpdate")
+            for i, t in enumerate(scenario.get("targets", []))]  # the world's target ids
+    return out
 
 
 def vehicle_frame(vid: int) -> str:
@@ -260,6 +282,9 @@ class FoxgloveConverter:
         elif isinstance(msg, Obstacles):
             if self._due("/scene/obstacles", msg.t, OBSTACLE_HZ):
                 out.append(("/scene/obstacles", "foxglove.SceneUpdate", self._obstacles(msg)))
+        elif isinstance(msg, Priorities):
+            out.append(("/priorities", "shoal.Priorities", {
+                "timestamp": stamp(msg.t), "seq": msg.seq, "priorities": dict(msg.priorities)}))
         elif isinstance(msg, Event):
             out.append(("/events", "foxglove.Log", {
                 "timestamp": stamp(msg.t), "level": LOG_LEVELS.get(msg.level.lower(), 2),
@@ -363,6 +388,11 @@ class JsonChannels:
 # compact JSON (msgspec: about 10x json.dumps); numpy scalars become plain numbers
 _JSON = msgspec.json.Encoder(enc_hook=lambda x: x.item() if isinstance(x, np.generic) else
                              x.tolist() if isinstance(x, np.ndarray) else _unencodable(x))
+
+
+def encode_json(payload: dict[str, Any]) -> bytes:
+    """A converter payload as compact json bytes (what the json channels carry)."""
+    return _JSON.encode(payload)
 
 
 def _unencodable(x: Any) -> Any:

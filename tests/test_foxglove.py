@@ -6,11 +6,11 @@ import json
 import math
 
 import pytest
-from synthetic_run import SCENARIO
+from synthetic_run import SCENARIO, write_run
 
 from proto import Diagnostics, Event, PathInfo, VehicleState
 from shoal.errors import ScenarioError
-from shoal.foxglove import SCENE_HZ, FoxgloveConverter
+from shoal.foxglove import SCENE_HZ, FoxgloveConverter, topics_of
 from shoal.mavlink.geo import DEFAULT_ORIGIN, Origin, geodetic_from_local
 from shoal.scenario import load
 
@@ -88,3 +88,10 @@ def test_fixes_use_the_scenario_origin(tmp_path):
     assert fix["altitude"] == 12.0
     with pytest.raises(ScenarioError, match="world.origin"):
         FoxgloveConverter(load(tmp_path / "s.toml", ["world.origin=[95.0, 0.0, 0.0]"]))
+
+
+def test_the_live_bridge_advertises_every_topic_the_converter_writes(tmp_path):
+    written = write_run(tmp_path)
+    known = dict(topics_of(load(tmp_path / "scenario.toml", features=False)))
+    json_topics = {t for t in written if not t.startswith("shoal/")}
+    assert json_topics <= set(known)

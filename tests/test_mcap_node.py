@@ -69,6 +69,8 @@ def test_node_reader_sees_the_channels_schemas_and_counts_python_wrote(tmp_path,
     assert schema_of["/scene/target/1"] == "foxglove.SceneUpdate"
     assert schema_of["/scene/obstacles"] == "foxglove.SceneUpdate"
     assert schema_of["/events"] == "foxglove.Log"
+    assert schema_of["/priorities"] == "shoal.Priorities"
+    assert schema_of["/tf"] == "foxglove.FrameTransforms"
 
     first_map = channels["/scene/map"]["first"]["entities"][0]
     assert len(first_map["lines"]) == 4  # 3 paths and 1 lane limit
