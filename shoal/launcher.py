@@ -2,12 +2,13 @@
 everything cleanly, and leave RUN_DIR/{run.mcap, summary.json, scenario.toml}.
 
 Processes (each its own OS process, own process group, log in RUN_DIR/logs/<name>.log):
-[router] world recorder supervisor agent-1..N [bridge]. Default topology: peers on 127.0.0.1,
-everyone connects to the world's listening port and Zenoh gossip links the rest; `--router`
-starts a Python Zenoh router and every other process is its client, authenticated with
-per-run credentials and limited by access control generated from the scenario
-(shoal/security.py). Faults (`[[faults]]`, `--fault`) are injected at sim time and killed
-processes restarted by the `[restart]` policy (shoal/faults.py, docs/faults.md).
+[router] world recorder supervisor agent-1..N [bridge] [foxglove] (the bridges: MAVLink and the
+live Foxglove bridge). Default topology: peers on 127.0.0.1, everyone connects to the world's
+listening port and Zenoh gossip links the rest; `--router` starts a Python Zenoh router and
+every other process is its client, authenticated with per-run credentials and limited by access
+control generated from the scenario (shoal/security.py). Faults (`[[faults]]`, `--fault`) are
+injected at sim time and killed processes restarted by the `[restart]` policy (shoal/faults.py,
+docs/faults.md).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from shoal import scenario as scenario_mod
 from shoal import security
 from shoal.errors import ShoalError
 from shoal.faults import Action, Schedule, faults_from_scenario, link_overrides, parse_cli_fault
+from shoal.mavlink.geo import origin_of, parse_origin
 from shoal.net import links_from_scenario
 from shoal.node import INCARNATION_ENV
 from shoal.summary import RunData, write_summary
@@ -44,6 +46,9 @@ AGENT_EXIT_GRACE_S = 15.0
 STOP_GRACE_S = 20.0
 RESTART_UP_TIMEOUT_S = 15.0  # wall s the clock waits for a restarted process's token
 RESTART_UP_RETRIES = 2  # a restarted process not up by then is killed and started again
+
+
+BRIDGES = ("bridge", "foxglove")  # viewers: one that dies mid-run is warned about, not fatal
 
 
 class RunFailed(ShoalError):
@@ -130,6 +135,8 @@ class RunOptions:
     connect: list[str] = field(default_factory=list)
     listen: list[str] = field(default_factory=list)
     mavlink: str | None = None
+    foxglove: int | None = None  # port of the live Foxglove bridge
+    origin: str | None = None  # --origin LAT,LON[,ALT]: world.origin of the run
     quiet: bool = False
     faults: list[str] = field(default_factory=list)  # --fault inline tables
     auth: bool = True  # router topology: authentication + access control
@@ -185,7 +192,13 @@ class Launcher:
             sets.append(f"run.seed={int(opts.seed)}")
         if opts.mode is not None:
             sets.append(f'run.mode="{opts.mode}"')
+        if opts.origin is not None:  # every process reads it from the run's scenario.toml
+            sets.append(f"world.origin={parse_origin(opts.origin).as_list()!r}")
         self.scenario = scenario_mod.load(opts.scenario, sets)
+        try:
+            origin_of(self.scenario)
+        except scenario_mod.ScenarioError as exc:
+            raise exc.in_file(str(opts.scenario)) from None
         self.scenario["faults"] += [parse_cli_fault(f) for f in opts.faults]
         try:
             self.faults = faults_from_scenario(self.scenario)
@@ -228,9 +241,10 @@ class Launcher:
             return [], ["--zenoh-mode", "client", "--connect", local] + extra
         return ["--listen", local] + extra, ["--connect", local] + extra
 
-    def child(self, role: str, ident: int, args: list[str]) -> Child:
+    def child(self, role: str, ident: int, args: list[str], user: str | None = None) -> Child:
         if self.creds is not None and role != "router":
-            args = [*args, *self.creds.user_args(f"{role}-{ident}" if ident else role)]
+            args = [*args, *self.creds.user_args(user or (f"{role}-{ident}" if ident
+                                                          else role))]
         argv = [sys.executable, "-m", "shoal", *args]
         name = role + (f"-{ident}" if ident else "")
         c = Child(role, ident, argv, self.run_dir / "logs" / f"{name}.log")
@@ -245,8 +259,8 @@ class Launcher:
         if self.opts.router:
             router_args = ["router", "--listen", f"tcp/127.0.0.1:{port}"]
             if self.opts.auth:
-                users = security.fleet_users(scenario_mod.vehicle_ids(self.scenario),
-                                             bool(self.opts.mavlink))
+                bridges = bool(self.opts.mavlink) or self.opts.foxglove is not None
+                users = security.fleet_users(scenario_mod.vehicle_ids(self.scenario), bridges)
                 self.creds = security.prepare(self.run_dir, users, self.opts.credentials)
                 security.write_acl(self.run_dir / "acl.json",
                                    security.acl_config(self.run_id, users))
@@ -257,6 +271,8 @@ class Launcher:
         waits = ["--wait-for", "recorder/0", "--wait-for", "supervisor/0"]
         if self.opts.mavlink:
             waits += ["--wait-for", "bridge/mavlink"]
+        if self.opts.foxglove is not None:
+            waits += ["--wait-for", "bridge/foxglove"]
         self.child("world", 0, ["world", *common, *first, *waits])
         self.child("recorder", 0, ["recorder", *common, *rest])
         self.child("supervisor", 0, ["supervisor", *common, *rest])
@@ -266,6 +282,12 @@ class Launcher:
             from shoal.commands.bridge import bridge_argv
 
             self.child("bridge", 0, [*bridge_argv(self.opts.mavlink), *common, *rest])
+        if self.opts.foxglove is not None:
+            from shoal.commands.bridge import foxglove_argv
+
+            # the bridges' user: control and events, tokens alive/bridge/* (shoal/security.py)
+            self.child("foxglove", 0, [*foxglove_argv(self.opts.foxglove), *common, *rest],
+                       user="bridge")
         self.watch_opts = ZenohOptions(
             mode="client" if self.opts.router else "peer",
             connect=[f"tcp/127.0.0.1:{port}", *self.opts.connect],
@@ -419,19 +441,20 @@ class Launcher:
             self.lost_bridge = c
             print(f"shoal run: warning: {c.name} (pid {c.proc.pid}) exited with code "
                   f"{c.proc.returncode} at sim t = {self.progress_t:.1f} s; the fleet goes on "
-                  f"without ground-station telemetry (log: {c.log})", file=sys.stderr, flush=True)
+                  f"without {'Foxglove' if c.role == 'foxglove' else 'ground-station'} telemetry "
+                  f"(log: {c.log})", file=sys.stderr, flush=True)
 
     def failed_child(self, world_done: bool) -> Child | None:
         for c in self.children:
             code = c.proc.poll() if c.proc else None
             if code is None or c.stopped_by_us or c.injected:
                 continue
-            if c.role == "bridge" and self.progress_t > 0:
-                self.bridge_lost(c)  # a dead bridge never stalls the fleet (issue 5)
+            if c.role in BRIDGES and self.progress_t > 0:
+                self.bridge_lost(c)  # a dead bridge never stalls the fleet
                 continue
             if code != 0:
                 return c
-            if c.role in ("recorder", "supervisor", "router", "bridge", "world"):
+            if c.role in ("recorder", "supervisor", "router", *BRIDGES, "world"):
                 if c.role != "world":
                     return c  # exited 0 on its own before the end: still a failure
             elif c.role == "agent" and not (world_done or self.final):
@@ -530,7 +553,7 @@ class Launcher:
 
     def stop_all(self, abort: bool) -> None:
         """World first (it ends the clock), then agents, supervisor, bridge, recorder, router."""
-        order = ["world", "agent", "supervisor", "bridge", "recorder", "router"]
+        order = ["world", "agent", "supervisor", *BRIDGES, "recorder", "router"]
         for role in order:
             group = self.by_role(role)
             for c in group:

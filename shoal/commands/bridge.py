@@ -1,15 +1,18 @@
-"""`shoal bridge mavlink`: a run's vehicles and targets as MAVLink systems."""
+"""`shoal bridge mavlink`: a run's vehicles and targets as MAVLink systems.
+`shoal bridge foxglove`: a running fleet live in Foxglove (WebSocket)."""
 
 from __future__ import annotations
 
 import argparse
 import signal
 import threading
+from pathlib import Path
 
 from shoal.errors import ShoalError
 from shoal.transport import add_zenoh_arguments, options_from_args
 
 DEFAULT_RATE = 5.0
+DEFAULT_FOXGLOVE_PORT = 8765
 
 
 def bridge_argv(out_url: str, rate: float | None = None, origin: str | None = None) -> list[str]:
@@ -18,6 +21,15 @@ def bridge_argv(out_url: str, rate: float | None = None, origin: str | None = No
     argv = ["bridge", "mavlink", "--out", out_url]
     if rate is not None:
         argv += ["--rate", repr(float(rate))]
+    if origin is not None:
+        argv += ["--origin", origin]
+    return argv
+
+
+def foxglove_argv(port: int, origin: str | None = None) -> list[str]:
+    """The `shoal` arguments that start the live Foxglove bridge on `port` (the launcher
+    appends the common process arguments)."""
+    argv = ["bridge", "foxglove", "--port", str(int(port))]
     if origin is not None:
         argv += ["--origin", origin]
     return argv
@@ -34,26 +46,48 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="pymavlink connection string, e.g. udpout:127.0.0.1:14550")
     p.add_argument("--rate", type=float, default=DEFAULT_RATE,
                    help=f"telemetry rate per system, Hz (default {DEFAULT_RATE:g})")
-    p.add_argument("--origin", default=None, metavar="LAT,LON",
-                   help="geodetic origin of the local frame (default 41.185,-8.704, Leixoes)")
+    p.add_argument("--origin", default=None, metavar="LAT,LON[,ALT]",
+                   help="geodetic origin of the local frame (default: the scenario's "
+                        "world.origin)")
     p.add_argument("--run", required=True, help="run id")
     p.add_argument("--scenario", required=True, help="resolved scenario file")
     p.add_argument("--run-dir", default=None, help="run directory (unused by the bridge)")
     add_zenoh_arguments(p)
     p.set_defaults(func=run_mavlink)
 
+    f = kinds.add_parser(
+        "foxglove", help="watch a running fleet live in Foxglove (WebSocket)",
+        description="Serve a running fleet over the Foxglove WebSocket protocol: the channels "
+                    "of the recording, in sim time; pause/resume from the app. Attach with "
+                    "--run-dir RUN_DIR (reads RUN_DIR/run.json), then open "
+                    "ws://127.0.0.1:PORT in Foxglove.")
+    f.add_argument("--run-dir", default=None, type=Path,
+                   help="directory of the running fleet (shoal run --out, or the path it "
+                        "printed)")
+    f.add_argument("--port", type=int, default=DEFAULT_FOXGLOVE_PORT,
+                   help=f"WebSocket port (default {DEFAULT_FOXGLOVE_PORT}; 0: any free port)")
+    f.add_argument("--host", default="127.0.0.1",
+                   help="address to listen on (default 127.0.0.1; 0.0.0.0 for other hosts)")
+    f.add_argument("--origin", default=None, metavar="LAT,LON[,ALT]",
+                   help="geodetic origin of the fixes (default: the scenario's world.origin)")
+    f.add_argument("--run", default=None, help="run id (instead of --run-dir's run.json)")
+    f.add_argument("--scenario", default=None, help="resolved scenario file (with --run)")
+    add_zenoh_arguments(f)
+    f.set_defaults(func=run_foxglove)
+
 
 def run_mavlink(args: argparse.Namespace) -> int:
     from shoal import scenario as scenario_mod
     from shoal.mavlink.bridge import MavlinkBridge
-    from shoal.mavlink.geo import DEFAULT_ORIGIN, parse_origin
+    from shoal.mavlink.geo import origin_of
     from shoal.mavlink.systems import systems_from_scenario
     from shoal.transport import ZenohBus
 
     if not args.rate > 0:
         raise ShoalError(f"--rate {args.rate:g}: must be positive")
-    origin = parse_origin(args.origin) if args.origin else DEFAULT_ORIGIN
-    systems = systems_from_scenario(scenario_mod.load(args.scenario, features=False))
+    scenario = scenario_mod.load(args.scenario, features=False)
+    origin = origin_of(scenario, args.origin)
+    systems = systems_from_scenario(scenario)
     try:
         bridge_bus = ZenohBus(options_from_args(args), block=lambda key: key.endswith("/control"))
     except Exception as exc:  # zenoh raises its own ZError on bad endpoints
@@ -72,4 +106,47 @@ def run_mavlink(args: argparse.Namespace) -> int:
     finally:
         bridge.close()
         bridge_bus.close()
+    return 0
+
+
+def run_foxglove(args: argparse.Namespace) -> int:
+    from shoal import scenario as scenario_mod
+    from shoal.attach import attach
+    from shoal.foxglove_live import LiveFoxglove
+    from shoal.mavlink.geo import origin_of
+    from shoal.transport import ZenohBus
+
+    if not 0 <= args.port <= 65535:
+        raise ShoalError(f"--port {args.port}: expected 0-65535")
+    if args.run is not None:  # started by `shoal run --foxglove`: everything on the line
+        if args.scenario is None:
+            raise ShoalError("--run needs --scenario")
+        run_id, scenario_file, opts = args.run, args.scenario, options_from_args(args)
+    elif args.run_dir is not None:
+        found = attach(args.run_dir, "bridge")
+        run_id, scenario_file, opts = found.run_id, found.scenario, found.options
+    else:
+        raise ShoalError("give --run-dir RUN_DIR of a running fleet (or --run and --scenario)")
+    scenario = scenario_mod.load(scenario_file, features=False)
+    origin = origin_of(scenario, args.origin)
+    try:
+        bus = ZenohBus(opts, block=lambda key: key.endswith("/control"))
+    except Exception as exc:  # zenoh raises its own ZError on bad endpoints
+        raise ShoalError(f"cannot open the Zenoh session: {exc}") from None
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    try:
+        bridge = LiveFoxglove(bus, run_id, scenario, origin, args.port, args.host)
+    except Exception as exc:  # the SDK raises its own error on a port in use
+        bus.close()
+        raise ShoalError(f"--port {args.port}: cannot serve: {exc}") from None
+    print(f"shoal bridge foxglove: run {run_id} on ws://{args.host}:{bridge.port}",
+          flush=True)
+    try:
+        bridge.start()
+        bridge.run(stop)
+    finally:
+        bridge.close()
+        bus.close()
     return 0

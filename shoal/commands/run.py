@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from shoal.commands.bridge import DEFAULT_FOXGLOVE_PORT
 from shoal.launcher import DEFAULT_SCENARIO, Launcher, RunOptions, print_summary
 
 
@@ -29,6 +30,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="extra Zenoh endpoint to listen on")
     p.add_argument("--mavlink", metavar="URL", help="start the MAVLink bridge, e.g. "
                                                     "udpout:127.0.0.1:14550")
+    p.add_argument("--foxglove", nargs="?", type=int, const=DEFAULT_FOXGLOVE_PORT,
+                   default=None, metavar="PORT",
+                   help="serve the fleet live to Foxglove on ws://127.0.0.1:PORT (default "
+                        f"{DEFAULT_FOXGLOVE_PORT}); use with --mode realtime to watch")
+    p.add_argument("--origin", metavar="LAT,LON[,ALT]",
+                   help="geodetic origin of the local frame for the recording and the bridges "
+                        "(overrides world.origin)")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument("--fault", dest="faults", action="append", default=[], metavar="TABLE",
                    help='inject a fault, an inline [[faults]] table, e.g. '
@@ -45,8 +53,8 @@ def _run(args: argparse.Namespace) -> int:
     opts = RunOptions(scenario=args.scenario, sets=args.sets, duration=args.duration,
                       seed=args.seed, mode=args.mode, out=args.out, router=args.router,
                       connect=args.connect, listen=args.listen, mavlink=args.mavlink,
-                      quiet=args.quiet, faults=args.faults, auth=args.auth,
-                      credentials=args.credentials)
+                      foxglove=args.foxglove, origin=args.origin, quiet=args.quiet,
+                      faults=args.faults, auth=args.auth, credentials=args.credentials)
     launcher = Launcher(opts)
     code = launcher.run()
     if code == 0:
