@@ -1,13 +1,14 @@
 """The live Foxglove bridge, seen by a real WebSocket client speaking the SDK's protocol
 (tests/foxglove_client.py). First the bridge alone on an in-process bus (what a viewer receives
 for each fleet message, pause and resume from the app), then through a real fleet (e2e):
-`shoal run --foxglove` and `shoal bridge foxglove --run-dir` with a viewer that is killed and
-one that never reads, and the fleet unaffected."""
+`shoal run --foxglove`, then `shoal bridge foxglove --run-dir` attached once the first bridge is
+killed; viewers that are killed and ones that never read; the fleet unaffected."""
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import signal
 import subprocess
@@ -148,11 +149,21 @@ def test_malformed_fleet_messages_are_counted_not_fatal(live):
 DURATION = 40.0  # sim s, lockstep: a few wall seconds, held by the pause meanwhile
 
 
+def two_vehicles(tmp) -> str:
+    """default.toml without its third vehicle: world, recorder, supervisor, 2 agents and one
+    bridge at a time stay within the 6 processes a test may start on this shared machine."""
+    text = (SCENARIOS / "default.toml").read_text()
+    path = tmp / "two.toml"
+    path.write_text(text[:text.index("[[vehicles]]\nid = 3")])
+    return str(path)
+
+
 @pytest.fixture(scope="module")
 def watched_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("foxglove") / "run"
+    tmp = tmp_path_factory.mktemp("foxglove")
+    out = tmp / "run"
     port, port2 = free_port(), free_port()
-    fleet = start_fleet(out, str(SCENARIOS / "default.toml"), "--foxglove", str(port),
+    fleet = start_fleet(out, two_vehicles(tmp), "--foxglove", str(port),
                         "--duration", str(DURATION), "--origin", "38.7,-9.1")
     facts: dict = {"out": out}
     attached = None
@@ -163,32 +174,36 @@ def watched_run(tmp_path_factory):
         assert viewer.call("pause")["success"]
         viewer.wait(lambda: viewer.paused_values()[-1:] == [True], "the fleet paused", 30)
         facts["t_pause"] = viewer.times[-1]
-        n_tf = viewer.count("/tf")
-        # while paused: a second bridge attaches to the running fleet from RUN_DIR
-        info = run_info(out)
+        n_tf, n_times = viewer.count("/tf"), len(viewer.times)
+        viewer.wait(lambda: len(viewer.times) >= n_times + 2, "paused Clocks", 30)
+        facts["held_times"] = viewer.times[n_times:]
+        facts["tf_while_paused"] = viewer.count("/tf") - n_tf
+        facts["viewer"] = {t: list(m) for t, m in viewer.messages.items()}
+        facts["channels"] = dict(viewer.channels)
+        viewer.kill()  # a viewer that dies, then its bridge: the fleet (paused) waits for us
+        slow.close()
+        procs = json.loads((out / "processes.json").read_text())
+        os.kill(next(p["pid"] for p in procs if p["role"] == "foxglove"), signal.SIGKILL)
+
+        # a new bridge attaches to the running fleet from RUN_DIR and resumes it
+        facts["run_id"] = run_info(out)["run_id"]
         attached = subprocess.Popen(
             shoal_cmd("bridge", "foxglove", "--run-dir", str(out), "--port", str(port2)),
             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         second = FoxgloveClient(port2, timeout=60)
-        n_times = len(viewer.times)
-        viewer.wait(lambda: len(viewer.times) >= n_times + 2, "paused Clocks", 30)
-        facts["held_times"] = viewer.times[n_times:]
-        facts["tf_while_paused"] = viewer.count("/tf") - n_tf
-        viewer.set_parameter("paused", False)
-        second.wait(lambda: second.count("/vehicle/1/fix") >= 2, "fixes on the attached bridge",
-                    60)
+        slow2 = SlowClient(port2, {"/tf"}, timeout=60)
+        second.wait(lambda: second.paused_values()[-1:] == [True], "paused, from the Clock", 30)
+        second.set_parameter("paused", False)
+        second.wait(lambda: second.count("/vehicle/1/fix") >= 2, "fixes after the resume", 60)
         facts["second"] = {t: list(m) for t, m in second.messages.items()}
-        facts["second_info"], facts["run_id"] = second.server_info, info["run_id"]
-        second.close()
-        attached.send_signal(signal.SIGTERM)
-        facts["attached_rc"] = attached.wait(30)
-        facts["viewer"] = {t: list(m) for t, m in viewer.messages.items()}
-        facts["channels"] = dict(viewer.channels)
-        facts["t_kill"] = viewer.times[-1]
-        viewer.kill()  # a viewer that dies mid-run; the slow one stays until the end
+        facts["second_info"] = second.server_info
+        facts["t_kill"] = second.times[-1]
+        second.kill()
         facts["stdout"], facts["stderr"] = fleet.communicate(timeout=300)
         facts["returncode"] = fleet.returncode
-        slow.close()
+        slow2.close()
+        attached.send_signal(signal.SIGTERM)
+        facts["attached_rc"] = attached.wait(30)
     finally:
         if attached is not None and attached.poll() is None:
             attached.kill()
@@ -203,44 +218,44 @@ def test_run_foxglove_serves_the_fleet_in_sim_time(watched_run):
     ch = watched_run["channels"]
     assert ch["/vehicle/1/fix"]["schemaName"] == "foxglove.LocationFix"
     assert ch["/tf"]["schemaName"] == "foxglove.FrameTransforms"
-    assert ch["/scene/vehicle/3"]["schemaName"] == "foxglove.SceneUpdate"
+    assert ch["/scene/vehicle/2"]["schemaName"] == "foxglove.SceneUpdate"
     msgs = watched_run["viewer"]
-    for vid in (1, 2, 3):
+    for vid in (1, 2):
         log_time, fix = msgs[f"/vehicle/{vid}/fix"][-1]
         assert fix["frame_id"] == f"vehicle/{vid}"
         assert log_time == fix["timestamp"]["sec"] * 10**9 + fix["timestamp"]["nsec"]
         assert log_time <= DURATION * 1e9  # sim time, not the wall clock
         assert abs(fix["latitude"] - 38.7) < 0.01 and abs(fix["longitude"] + 9.1) < 0.01
     frames = {f["child_frame_id"] for _, m in msgs["/tf"] for f in m["transforms"]}
-    assert frames == {"vehicle/1", "vehicle/2", "vehicle/3"}
+    assert frames == {"vehicle/1", "vehicle/2"}
     assert msgs["/scene/map"][0][1]["entities"][0]["lines"]  # the paths
 
 
 @pytest.mark.e2e
-def test_pause_from_foxglove_holds_sim_time_and_resume_goes_on(watched_run):
+def test_pause_from_foxglove_holds_sim_time(watched_run):
     assert set(watched_run["held_times"]) == {watched_run["t_pause"]}
     assert watched_run["tf_while_paused"] == 0
-    assert watched_run["t_kill"] > watched_run["t_pause"]  # the resume let time go on
 
 
 @pytest.mark.e2e
-def test_bridge_foxglove_attaches_to_a_running_fleet_from_its_run_dir(watched_run):
+def test_bridge_foxglove_attaches_to_a_running_fleet_and_resumes_it(watched_run):
     assert watched_run["second_info"]["name"] == f"shoal {watched_run['run_id']}"
     fixes = watched_run["second"]["/vehicle/1/fix"]
-    assert fixes[-1][0] > watched_run["t_pause"]
+    assert fixes[-1][0] > watched_run["t_pause"]  # time went on after the app's resume
     assert abs(fixes[-1][1]["latitude"] - 38.7) < 0.01  # the run's --origin, from its scenario
     assert watched_run["attached_rc"] == 0
 
 
 @pytest.mark.e2e
-def test_a_killed_and_a_slow_viewer_do_not_hold_the_fleet(watched_run):
+def test_killed_viewers_a_slow_one_and_a_killed_bridge_do_not_hold_the_fleet(watched_run):
     assert watched_run["returncode"] == 0, watched_run["stderr"]
     summary = json.loads((watched_run["out"] / "summary.json").read_text())
     assert summary["sim_time_s"] == pytest.approx(DURATION)
-    assert watched_run["t_kill"] < DURATION * 1e9 * 0.75  # killed well before the end
+    assert watched_run["t_kill"] < DURATION * 1e9 * 0.75  # the last viewer died well before
     assert summary["failsafe"]["events"] == 0  # no command missed its tick
     foxglove = [p for p in summary["processes"] if p["role"] == "foxglove"]
-    assert [p["exit_code"] for p in foxglove] == [0]  # stopped with the fleet, not crashed
+    assert [p["exit_code"] for p in foxglove] == [-signal.SIGKILL]
+    assert "goes on without Foxglove" in watched_run["stderr"]
 
 
 @pytest.mark.e2e
@@ -250,8 +265,7 @@ def test_report_of_the_real_run_lists_every_vehicle(watched_run):
     table = page.split("<tr><th>vehicle</th>", 1)[1].split("</table>", 1)[0]
     header = re.findall(r"<th>([^<]*)</th>", table.split("</tr>", 1)[0])
     rows = dict(re.findall(r"<tr><th>(\d+)</th>(.*?)</tr>", table))
-    assert sorted(rows) == ["1", "2", "3"]
-    assert "path_error_steady_mean" in header
+    assert sorted(rows) == ["1", "2"]
     col = header.index("path_error_steady_mean")
     for cells in rows.values():
         float(re.findall(r"<td>([^<]*)</td>", cells)[col])  # a number for every vehicle
