@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import pytest
 from synthetic_run import SCENARIO, write_run
@@ -13,6 +14,8 @@ from shoal.errors import ScenarioError
 from shoal.foxglove import SCENE_HZ, FoxgloveConverter, topics_of
 from shoal.mavlink.geo import DEFAULT_ORIGIN, Origin, geodetic_from_local
 from shoal.scenario import load
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture
@@ -95,3 +98,28 @@ def test_the_live_bridge_advertises_every_topic_the_converter_writes(tmp_path):
     known = dict(topics_of(load(tmp_path / "scenario.toml", features=False)))
     json_topics = {t for t in written if not t.startswith("shoal/")}
     assert json_topics <= set(known)
+
+
+def mosaic_leaves(node) -> list[str]:
+    return [node] if isinstance(node, str) else [
+        *mosaic_leaves(node["first"]), *mosaic_leaves(node["second"])]
+
+
+def test_the_layout_in_docs_shows_the_channels_the_default_run_has():
+    from shoal.foxglove_layout import DEFAULT_VEHICLES, layout_json
+
+    text = (ROOT / "docs" / "foxglove-layout.json").read_text()
+    assert text == layout_json(DEFAULT_VEHICLES)  # regenerated: python -m shoal.foxglove_layout
+    doc = json.loads(text)
+    assert sorted(mosaic_leaves(doc["layout"])) == sorted(doc["configById"])
+    default = load(ROOT / "scenarios" / "default.toml", features=False)
+    assert [v["id"] for v in default["vehicles"]] == DEFAULT_VEHICLES
+    topics = dict(topics_of(default) + [("/scene/target/1", "foxglove.SceneUpdate")])
+    cfg = doc["configById"]
+    assert cfg["3D!world"]["followTf"] == "world"
+    assert set(cfg["3D!world"]["topics"]) <= set(topics)
+    series = [p["value"] for k in ("Plot!path_error", "Plot!barriers") for p in cfg[k]["paths"]]
+    assert {s.split(".", 1)[0] for s in series} == {f"/vehicle/{v}/diagnostics" for v in (1, 2, 3)}
+    assert cfg["RosOut!events"]["topicToRender"] == "/events"
+    assert {cfg[k]["serviceName"] for k in cfg if k.startswith("CallService")} == {"pause",
+                                                                                   "resume"}
