@@ -45,15 +45,28 @@ def test_filter_returns_the_closest_safe_command_when_a_barrier_is_active():
     assert np.allclose(out.u, u_pf - (a @ u_pf + b) * a / (a @ a), atol=1e-6)
 
 
-def test_forced_infeasible_filter_falls_back_to_the_least_violating_command():
+def test_forced_infeasible_filter_stops_instead_of_softening_obstacle_rows():
     # two rows demand v >= 3 and v <= -2 with |v| <= 2: no command satisfies both
     rows = [BarrierRow(np.array([1.0, 0.0]), -3.0, -0.5, 1, "obstacle"),
             BarrierRow(np.array([-1.0, 0.0]), -2.0, -0.2, 2, "obstacle")]
     out = safety_filter(np.array([1.0, 0.0]), rows, U_MIN, U_MAX)
     assert out.status == "fallback" and out.qp_status == "infeasible"
-    assert np.all(np.isfinite(out.u))
-    # max_v min(v - 3, -v - 2): v - 3 = -v - 2 at v = 0.5, inside the box
-    assert out.u[0] == pytest.approx(0.5, abs=1e-4)
+    # obstacle rows are never softened: the vehicle stops (a static set stays where it is)
+    assert out.fallback == "stop" and np.allclose(out.u, np.clip(np.zeros(2), U_MIN, U_MAX))
+
+
+def test_a_stopped_vehicle_satisfies_a_lane_row_with_its_derived_margin_at_h_0():
+    # the lane row's margin is scaled by the command gauge: u = 0 needs no margin, so the
+    # QP stays feasible down to h = 0, and a moving command pays the full margin at rho = 1
+    row = BarrierRow(np.array([0.0, 0.0]), 0.0, 0.0, 1, "lane", g=5.0 * 0.137)
+    out = clf_cbf_qp((np.array([-1.0, 0.0]), -10.0), [row], 100.0, U_MIN, U_MAX)
+    assert out.status == "solved" and np.allclose(out.u, 0.0, atol=1e-6)
+    row = BarrierRow(np.array([0.1, 0.0]), 0.0, 0.0, 1, "lane", g=5.0 * 0.137)
+    out = clf_cbf_qp((np.array([-1.0, 0.0]), -10.0), [row], 100.0, U_MIN, U_MAX)
+    v_bar = max(-U_MIN[0], U_MAX[0])
+    assert out.status == "solved" and 0.1 * out.u[0] >= 5.0 * 0.137 * abs(out.u[0]) / v_bar \
+        - 1e-6  # a . u >= g rho(u): here only u = 0 (0.1 < g / v_bar)
+
 
 
 def test_forced_infeasible_clf_cbf_qp_falls_back_and_reports():

@@ -45,9 +45,16 @@ def test_the_fallback_keeps_a_lane_row_when_only_the_vehicle_row_is_hopeless():
     # the vehicle row can only be helped by driving forward fast, which the lane forbids
     vehicle = BarrierRow(np.array([1.0, 0.0]), -50.0, -3.0, 2, "vehicle")
     lane = BarrierRow(np.array([-1.0, 0.0]), 0.5, 0.1, 1, "lane")
-    u = least_violating([vehicle, lane], np.array([-1.0, -1.0]), np.array([10.0, 1.0]))
-    assert lane.a @ u + lane.b >= -1e-6  # the lane row holds
+    u, which = least_violating([vehicle, lane], np.array([-1.0, -1.0]), np.array([10.0, 1.0]))
+    assert which == "hard_rows" and lane.a @ u + lane.b >= -1e-6  # the lane row holds
     assert u[0] > 0.4  # and the vehicle row is helped as far as the lane allows
+
+
+def test_the_fallback_stops_rather_than_soften_a_lane_row_no_command_keeps():
+    vehicle = BarrierRow(np.array([1.0, 0.0]), -50.0, -3.0, 2, "vehicle")
+    lane = BarrierRow(np.array([0.0, 0.0]), -0.5, -0.1, 1, "lane")  # already over the lane
+    u, which = least_violating([vehicle, lane], np.array([-1.0, -1.0]), np.array([10.0, 1.0]))
+    assert which == "stop" and np.allclose(u, 0.0)  # nothing moves relative to the lane
 
 
 def _road_run(stale_after: float | None, silent: tuple[float, float],

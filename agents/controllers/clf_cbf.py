@@ -11,8 +11,12 @@ Stale information (docs/faults.md): a neighbour whose last PathInfo is older tha
 avoided at its last known pose grown by its reachable set (`reachable_ellipse`: moved at most
 s_j age, s_j the largest |v| of its own input box plus the current, turned at most
 omega_max_j age, up to the next step), with a full, unshared decay (`stale_vehicle_rows`);
-if that QP has no solution, the vehicle stops (unless it is over a lane margin, where stopping
-would stay).
+if that QP has no solution, the vehicle stops.
+Sampled data (docs/safety.md "Sampled-data margins"): the lane rows carry the margin derived at
+start-up for this scenario (`margins_for_scenario`) scaled by the command gauge rho(u) (cbf.py),
+so stopping keeps every lane row; the vehicle rows keep the
+tuned `h_margin`. Fallback (cbf.py): a QP without the CLF that keeps every lane row and relaxes
+the vehicle rows, else stop; `fallback_mode` says which (1, 2).
 A neighbour never heard is last known at its scenario start at t = 0; a vehicle that has not
 heard every neighbour yet after t = 0 (a restarted agent) holds still.
 Path variable: gamma_dot = v_d - k_e tanh(-e' grad p_d) (the (4.1) form of
@@ -30,11 +34,14 @@ from agents.controller import ControlOutput, Neighbour, Observation, QPReport, p
 from agents.controllers import controller_params
 from shoal.control.cbf import clf_cbf_qp, clf_row, lane_rows, stale_vehicle_rows, vehicle_rows
 from shoal.control.pf import offset_point
+from shoal.control.sampled_margin import margins_for_scenario
 from shoal.control.stale import reachable_ellipse
 from shoal.errors import ScenarioError
 from shoal.geometry.body import vehicle_body
 from shoal.geometry.lanes import lanes_from_scenario
 from shoal.geometry.paths import BSplinePath, path_from_table
+
+FALLBACK_MODES = {"": 0.0, "hard_rows": 1.0, "stop": 2.0}  # values["fallback_mode"]
 
 
 def dead_reckon(nb: Neighbour, t: float) -> np.ndarray:
@@ -62,7 +69,7 @@ class ClfCbfPathFollowing:
         self.beta_lane = param(p, "beta_lane", 5.0, pk)  # (4.22), [ref] 5
         self.q = param(p, "q", 1.0, pk)  # CLF relaxation weight (4.23)
         self.margin = param(p, "margin", 0.1, pk)
-        self.h_margin = param(p, "h_margin", 0.01, pk)  # sampled-data offset (cbf.py)
+        self.h_margin = param(p, "h_margin", 0.01, pk)  # vehicle rows (docs/safety.md)
         v_max = param(p, "v_max", float(world["v_max"]), pk)
         v_min = param(p, "v_min", float(world["v_min"]), pk)
         w_max = param(p, "omega_max", float(world["omega_max"]), pk)
@@ -105,6 +112,10 @@ class ClfCbfPathFollowing:
         self.path: BSplinePath = path_from_table(table, f"{key}.path")  # type: ignore[assignment]
         self.lanes = lanes_from_scenario(scenario)
         self.gamma = float(vehicle.get("gamma0", 0.0))
+        # derived lane margin of the input box (docs/safety.md "Sampled-data margins"),
+        # scaled in the rows by the command gauge rho(u) (cbf.py)
+        self.margins = margins_for_scenario(scenario)
+        self.lane_margin = self.margins.lane or 0.0
 
     def step(self, obs: Observation) -> ControlOutput:
         pose = np.asarray(obs.pose, float)
@@ -128,19 +139,19 @@ class ClfCbfPathFollowing:
         vrows = vehicle_rows(self.id, pose, self.axes, fresh, self.beta_vehicle,
                              self.h_margin)  # (4.17)-(4.18), shared
         vrows += stale_vehicle_rows(pose, self.axes, stale, self.beta_vehicle, self.h_margin)
-        lrows = lane_rows(pose, self.axes, self.lanes, self.beta_lane,
-                          self.h_margin)  # (4.21)-(4.22)
+        lrows = lane_rows(pose, self.axes, self.lanes, self.beta_lane, 0.0,
+                          self.lane_margin)  # (4.21)-(4.22), derived margin x rho(u)
         out = clf_cbf_qp(clf_row(e, pose, self.eps, grad, gamma_dot, self.alpha),  # (4.23)
                          vrows + lrows, self.q, self.u_min, self.u_max)
-        if out.status == "fallback" and stale and all(r.b >= 0 for r in lrows):
+        if out.status == "fallback" and stale:
             # a stale neighbour's reach cannot be kept clear: stop, which keeps every shared
-            # row (u = 0 satisfies them while h >= h_margin) and the lanes; fleeing a guess
-            # of where the neighbour is, the least-violating command could meet it. (Over a
-            # lane margin, stopping would stay there: the fallback's lane-keeping command.)
-            out.u = np.clip(np.zeros(2), self.u_min, self.u_max)
+            # row (u = 0 satisfies them while h >= h_margin) and every lane row; fleeing a
+            # guess of where the neighbour is, the least-violating command could meet it
+            out.u, out.fallback = np.clip(np.zeros(2), self.u_min, self.u_max), "stop"
         values = {"path_error": float(np.hypot(*e)),
                   "goals_reached": float(self.gamma >= self.path.length), "mu": out.mu,
-                  "neighbours_stale": float(len(stale))}
+                  "neighbours_stale": float(len(stale)),
+                  "fallback_mode": FALLBACK_MODES[out.fallback]}
         if vrows:
             values["barrier_min_vehicle"] = min(r.h for r in vrows)
         if lrows:
@@ -160,6 +171,7 @@ class ClfCbfPathFollowing:
         u = np.clip(np.zeros(2), self.u_min, self.u_max)
         return ControlOutput(u=u, gamma=self.gamma, gamma_dot=0.0,
                              values={"path_error": float(np.hypot(*e)), "mu": 0.0,
-                                     "neighbours_stale": float(unheard)},
+                                     "neighbours_stale": float(unheard),
+                                     "fallback_mode": FALLBACK_MODES["stop"]},
                              qp=QPReport(status="fallback", solve_us=0.0, active=[],
                                          fallback=True))

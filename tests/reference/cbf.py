@@ -48,6 +48,7 @@ class BarrierRow:
     h: float  # barrier value
     id: int
     kind: str  # "obstacle" | "vehicle" | "lane"
+    g: float = 0.0  # coefficient of the command gauge rho(u): a . u + b - g rho(u) >= 0
 
 
 @dataclass
@@ -58,6 +59,7 @@ class QPOutcome:
     qp_status: str  # the solver's status ("" for a bypass)
     active: list[int] = field(default_factory=list)  # indices of active rows
     mu: float = 0.0  # CLF relaxation (4.23)
+    fallback: str = ""  # "" | "hard_rows" | "stop"
 
 
 def obstacle_rows(pose: np.ndarray, eps: np.ndarray, obstacles: dict[int, Ellipse],
@@ -122,12 +124,14 @@ def stale_vehicle_rows(pose: np.ndarray, axes: np.ndarray,
 
 
 def lane_rows(pose: np.ndarray, axes: np.ndarray, lanes: dict[int, SplineCurve],
-              beta: float, h_margin: float = 0.0) -> list[BarrierRow]:
-    """(4.21)-(4.22): hs_ik dot + beta (hs_ik - h_margin) >= 0."""
+              beta: float, h_margin: float = 0.0, scaled_margin: float = 0.0
+              ) -> list[BarrierRow]:
+    """(4.21)-(4.22): hs_ik dot + beta (hs_ik - h_margin - scaled_margin rho(u)) >= 0."""
     rows = []
     for lid, curve in lanes.items():
         lb = lane_barrier(curve, pose, axes)
-        rows.append(BarrierRow(lb.row(pose[2]), beta * (lb.h - h_margin), lb.h, lid, "lane"))
+        rows.append(BarrierRow(lb.row(pose[2]), beta * (lb.h - h_margin), lb.h, lid, "lane",
+                               beta * scaled_margin))
     return rows
 
 
@@ -137,48 +141,101 @@ def _stack(rows: list[BarrierRow]) -> tuple[np.ndarray, np.ndarray]:
     return np.array([r.a for r in rows]), np.array([r.b for r in rows])
 
 
-def _active(rows: list[BarrierRow], u: np.ndarray) -> list[int]:
-    return [k for k, r in enumerate(rows) if float(r.a @ u[:2] + r.b) <= ACTIVE_TOL]
+def _scales(u_min: np.ndarray, u_max: np.ndarray) -> tuple[float, float]:
+    """v_bar, omega_bar of the command gauge rho (module docstring)."""
+    return max(-float(u_min[0]), float(u_max[0])), max(-float(u_min[1]), float(u_max[1]))
 
 
-def least_violating(rows: list[BarrierRow], u_min: np.ndarray, u_max: np.ndarray) -> np.ndarray:
-    """Fallback: argmax_u min_i (a_i u + b_i) in the box, x = [v_f, omega, t]:
-    min -t + 1e-6 ||u||^2 + 1e-6 t^2  s.t.  t - a_i u <= b_i,  u_min <= u <= u_max.
-    Rows of static, exactly known sets (lanes, obstacles) stay hard (-a_i u <= b_i) while only
-    the vehicle rows, which rest on neighbour estimates, are maximised, so that fleeing an
-    estimate never pushes the vehicle over a lane; if that is infeasible, every row is soft."""
-    stop = np.clip(np.zeros(2), u_min, u_max)
+def _gauge_rho(u: np.ndarray, u_min: np.ndarray, u_max: np.ndarray) -> float:
+    v_bar, w_bar = _scales(u_min, u_max)
+    return max(abs(float(u[0])) / v_bar if v_bar > 0 else 0.0,
+               abs(float(u[1])) / w_bar if w_bar > 0 else 0.0)
+
+
+def _gauged(rows: list[BarrierRow]) -> bool:
+    return any(r.g > 0 for r in rows)
+
+
+def _row_block(rows: list[BarrierRow], n: int, r_col: int | None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """-a . u + g r <= b for each row, in an n-variable QP with u first and r in r_col."""
+    A, b = _stack(rows)
+    G = np.zeros((len(rows), n))
+    G[:, :2] = -A
+    if r_col is not None and rows:
+        G[:, r_col] = [r.g for r in rows]
+    return G, b
+
+
+def _gauge_block(n: int, r_col: int, u_min: np.ndarray, u_max: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """|v_f| <= r v_bar, |omega| <= r omega_bar (r >= rho(u))."""
+    v_bar, w_bar = _scales(u_min, u_max)
+    G = np.zeros((4, n))
+    G[0, 0], G[1, 0], G[2, 1], G[3, 1] = 1.0, -1.0, 1.0, -1.0
+    G[:2, r_col], G[2:, r_col] = -v_bar, -w_bar
+    return G, np.zeros(4)
+
+
+def _active(rows: list[BarrierRow], u: np.ndarray, u_min: np.ndarray, u_max: np.ndarray
+            ) -> list[int]:
     if not rows:
-        return stop
+        return []
+    A, b = _stack(rows)
+    g = np.array([r.g for r in rows])
+    slack = A @ u[:2] + b - g * _gauge_rho(u, u_min, u_max)
+    return np.flatnonzero(slack <= ACTIVE_TOL).tolist()
+
+
+def least_violating(rows: list[BarrierRow], u_min: np.ndarray, u_max: np.ndarray
+                    ) -> tuple[np.ndarray, str]:
+    """Fallback (module docstring): ("hard_rows") argmax_u min over the vehicle rows of
+    (a_i u + b_i) in the box with every lane and obstacle row hard, x = [v_f, omega, t (, r)]:
+    min -t + 1e-6 ||u||^2 + 1e-6 t^2  s.t.  t - a_i u <= b_i (vehicle rows),
+    -a_k u + g_k r <= b_k (hard rows), u_min <= u <= u_max; ("stop") u = 0 when there is no
+    vehicle row to relax or that QP has no solution. Returns (u, which)."""
+    stop = np.clip(np.zeros(2), u_min, u_max)
     soft = [r for r in rows if r.kind == "vehicle"]
     hard = [r for r in rows if r.kind != "vehicle"]
-    for soft_rows, hard_rows in ([(soft, hard)] if soft and hard else []) + [(rows, [])]:
-        A, b = _stack(soft_rows)
-        G = np.hstack([-A, np.ones((len(soft_rows), 1))])
-        h_u = b
-        if hard_rows:
-            A_h, b_h = _stack(hard_rows)
-            G = np.vstack([G, np.hstack([-A_h, np.zeros((len(hard_rows), 1))])])
-            h_u = np.r_[b, b_h]
-        res = solve_qp(np.diag([1e-6, 1e-6, 1e-6]), np.array([0.0, 0.0, -1.0]), G=G, h_u=h_u,
-                       x_l=np.r_[u_min, -np.inf], x_u=np.r_[u_max, np.inf])
-        if res.x is not None:
-            return np.clip(res.x[:2], u_min, u_max)
-    return stop
+    if not soft:
+        return stop, "stop"
+    r_col = 3 if _gauged(hard) else None
+    n = 4 if r_col is not None else 3
+    A, b = _stack(soft)
+    G = np.zeros((len(soft), n))
+    G[:, :2], G[:, 2] = -A, 1.0
+    h_u = b
+    if hard:
+        G_h, b_h = _row_block(hard, n, r_col)
+        G, h_u = np.vstack([G, G_h]), np.r_[h_u, b_h]
+    if r_col is not None:
+        G_g, h_g = _gauge_block(n, r_col, u_min, u_max)
+        G, h_u = np.vstack([G, G_g]), np.r_[h_u, h_g]
+    c = np.zeros(n)
+    c[2] = -1.0
+    x_l, x_u = np.r_[u_min, -np.inf], np.r_[u_max, np.inf]
+    if r_col is not None:
+        x_l, x_u = np.r_[x_l, 0.0], np.r_[x_u, np.inf]
+    res = solve_qp(np.diag([1e-6] * n), c, G=G, h_u=h_u, x_l=x_l, x_u=x_u)
+    if res.x is None:
+        return stop, "stop"
+    return np.clip(res.x[:2], u_min, u_max), "hard_rows"
 
 
 def safety_filter(u_pf: np.ndarray, rows: list[BarrierRow], u_min: np.ndarray,
                   u_max: np.ndarray) -> QPOutcome:
     """(4.5): the command closest to u_pf that satisfies every barrier row."""
+    if _gauged(rows):
+        raise ValueError("safety_filter takes rows without a command-scaled margin (g = 0)")
     u_pf = np.clip(np.asarray(u_pf, float), u_min, u_max)
     A, b = _stack(rows)
-    if np.all(A @ u_pf + b >= 0):
+    if (A @ u_pf + b >= 0).all():
         return QPOutcome(u_pf, "bypass", 0.0, "")
     res = solve_qp(2 * np.eye(2), -2 * u_pf, G=-A, h_u=b, x_l=u_min, x_u=u_max)
     if res.x is None:
         return _fallback(rows, u_min, u_max, res.solve_us, res.status)
     u = np.clip(res.x, u_min, u_max)
-    return QPOutcome(u, "solved", res.solve_us, res.status, _active(rows, u))
+    return QPOutcome(u, "solved", res.solve_us, res.status, _active(rows, u, u_min, u_max))
 
 
 def clf_row(e: np.ndarray, pose: np.ndarray, eps: np.ndarray, grad_pd: np.ndarray,
@@ -192,19 +249,33 @@ def clf_row(e: np.ndarray, pose: np.ndarray, eps: np.ndarray, grad_pd: np.ndarra
 
 def clf_cbf_qp(clf: tuple[np.ndarray, float], rows: list[BarrierRow], q: float,
                u_min: np.ndarray, u_max: np.ndarray) -> QPOutcome:
-    """(4.23) with x = [v_f, omega, mu]; row order: CLF, then `rows`."""
-    A, b = _stack(rows)
-    G = np.vstack([np.r_[clf[0], -1.0], np.hstack([-A, np.zeros((len(rows), 1))])])
+    """(4.23) with x = [v_f, omega, mu (, r)]; row order: CLF, then `rows` (then the gauge
+    rows of r when a row has a command-scaled margin)."""
+    r_col = 3 if _gauged(rows) else None
+    n = 4 if r_col is not None else 3
+    G_r, b = _row_block(rows, n, r_col)
+    G = np.zeros((len(rows) + 1, n))
+    G[0, :2] = clf[0]
+    G[0, 2] = -1.0
+    G[1:] = G_r
     h_u = np.r_[clf[1], b]
-    res = solve_qp(np.diag([2.0, 2.0, 2.0 * q]), np.zeros(3), G=G, h_u=h_u,
-                   x_l=np.r_[u_min, -np.inf], x_u=np.r_[u_max, np.inf])
+    P = np.diag([2.0, 2.0, 2.0 * q] + ([1e-6] if r_col is not None else []))
+    x_l = np.array([u_min[0], u_min[1], -np.inf])
+    x_u = np.array([u_max[0], u_max[1], np.inf])
+    if r_col is not None:
+        G_g, h_g = _gauge_block(n, r_col, u_min, u_max)
+        G, h_u = np.vstack([G, G_g]), np.r_[h_u, h_g]
+        x_l, x_u = np.r_[x_l, 0.0], np.r_[x_u, np.inf]
+    res = solve_qp(P, np.zeros(n), G=G, h_u=h_u, x_l=x_l, x_u=x_u)
     if res.x is None:
         return _fallback(rows, u_min, u_max, res.solve_us, res.status)
     u = np.clip(res.x[:2], u_min, u_max)
-    return QPOutcome(u, "solved", res.solve_us, res.status, _active(rows, u), float(res.x[2]))
+    return QPOutcome(u, "solved", res.solve_us, res.status, _active(rows, u, u_min, u_max),
+                     float(res.x[2]))
 
 
 def _fallback(rows: list[BarrierRow], u_min: np.ndarray, u_max: np.ndarray, solve_us: float,
               qp_status: str) -> QPOutcome:
-    u = least_violating(rows, u_min, u_max)
-    return QPOutcome(u, "fallback", solve_us, qp_status, _active(rows, u))
+    u, which = least_violating(rows, u_min, u_max)
+    return QPOutcome(u, "fallback", solve_us, qp_status, _active(rows, u, u_min, u_max),
+                     fallback=which)

@@ -28,6 +28,7 @@ import numpy as np
 
 from agents.controller import ControlOutput, Neighbour, Observation, QPReport, param
 from agents.controllers import controller_params
+from shoal.control.sampled_margin import margins_for_scenario
 from shoal.control.stale import reachable_ellipse
 from shoal.errors import ScenarioError
 from shoal.geometry.body import vehicle_body
@@ -106,6 +107,7 @@ class ClfCbfPathFollowing:
         self.path: BSplinePath = path_from_table(table, f"{key}.path")  # type: ignore[assignment]
         self.lanes = lanes_from_scenario(scenario)
         self.gamma = float(vehicle.get("gamma0", 0.0))
+        self.lane_margin = margins_for_scenario(scenario).lane or 0.0
 
     def step(self, obs: Observation) -> ControlOutput:
         pose = np.asarray(obs.pose, float)
@@ -129,19 +131,16 @@ class ClfCbfPathFollowing:
         vrows = vehicle_rows(self.id, pose, self.axes, fresh, self.beta_vehicle,
                              self.h_margin)  # (4.17)-(4.18), shared
         vrows += stale_vehicle_rows(pose, self.axes, stale, self.beta_vehicle, self.h_margin)
-        lrows = lane_rows(pose, self.axes, self.lanes, self.beta_lane,
-                          self.h_margin)  # (4.21)-(4.22)
+        lrows = lane_rows(pose, self.axes, self.lanes, self.beta_lane, 0.0,
+                          self.lane_margin)  # (4.21)-(4.22), derived margin x rho(u)
         out = clf_cbf_qp(clf_row(e, pose, self.eps, grad, gamma_dot, self.alpha),  # (4.23)
                          vrows + lrows, self.q, self.u_min, self.u_max)
-        if out.status == "fallback" and stale and all(r.b >= 0 for r in lrows):
-            # a stale neighbour's reach cannot be kept clear: stop, which keeps every shared
-            # row (u = 0 satisfies them while h >= h_margin) and the lanes; fleeing a guess
-            # of where the neighbour is, the least-violating command could meet it. (Over a
-            # lane margin, stopping would stay there: the fallback's lane-keeping command.)
-            out.u = np.clip(np.zeros(2), self.u_min, self.u_max)
+        if out.status == "fallback" and stale:
+            out.u, out.fallback = np.clip(np.zeros(2), self.u_min, self.u_max), "stop"
         values = {"path_error": float(np.hypot(*e)),
                   "goals_reached": float(self.gamma >= self.path.length), "mu": out.mu,
-                  "neighbours_stale": float(len(stale))}
+                  "neighbours_stale": float(len(stale)),
+                  "fallback_mode": {"": 0.0, "hard_rows": 1.0, "stop": 2.0}[out.fallback]}
         if vrows:
             values["barrier_min_vehicle"] = min(r.h for r in vrows)
         if lrows:
@@ -161,6 +160,7 @@ class ClfCbfPathFollowing:
         u = np.clip(np.zeros(2), self.u_min, self.u_max)
         return ControlOutput(u=u, gamma=self.gamma, gamma_dot=0.0,
                              values={"path_error": float(np.hypot(*e)), "mu": 0.0,
-                                     "neighbours_stale": float(unheard)},
+                                     "neighbours_stale": float(unheard),
+                                     "fallback_mode": 2.0},
                              qp=QPReport(status="fallback", solve_us=0.0, active=[],
                                          fallback=True))
