@@ -11,6 +11,7 @@ import math
 import os
 import re
 import signal
+import socket
 import subprocess
 
 import pytest
@@ -143,6 +144,26 @@ def test_malformed_fleet_messages_are_counted_not_fatal(live):
     bridge.drain()
     assert bridge.counts["malformed"] == 2 and bridge.counts["ticks"] == 1
     client.wait(lambda: "/tf" in client.channels, "the channels of the good record")
+
+
+def test_bridge_foxglove_errors_are_one_line(tmp_path, capsys):
+    assert main(["bridge", "foxglove", "--run-dir", str(tmp_path)]) == 1
+    assert capsys.readouterr().err.strip() == (
+        f"shoal bridge: {tmp_path / 'run.json'}: no such file (is a fleet running in "
+        f"{tmp_path}? `shoal run` writes it once the fleet listens)")
+    (tmp_path / "s.toml").write_text(SCENARIO)
+    (tmp_path / "scenario.toml").write_text(SCENARIO)
+    (tmp_path / "run.json").write_text(json.dumps({"run_id": "x", "mode": "peer",
+                                                   "endpoint": f"tcp/127.0.0.1:{free_port()}"}))
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        assert main(["bridge", "foxglove", "--run-dir", str(tmp_path), "--port", str(port)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"shoal bridge: --port {port}: cannot serve:") and "\n" not in err
+    assert main(["run", str(tmp_path / "s.toml"), "--origin", "95,0"]) == 1
+    assert "latitude in [-89, 89]" in capsys.readouterr().err
 
 
 # --- through a real fleet --------------------------------------------------------------------
