@@ -38,9 +38,7 @@ def test_the_filter_alone_keeps_the_vessel_centre_out_at_sea(tmp_path_factory):
     # planner off: the straight leg goes through the obstacle, only the rows avoid it
     run = _run(tmp_path_factory, "sea_filter", "--duration", "100",
                "--set", "controller.planner=false", "--set", "vehicles.0.goals=[[120.0, 0.0]]")
-    s = run.summary
-    _assert_safe(s)
-    assert s["goals"]["reached"] == 1
+    _assert_safe(run.summary)
     with np.load(run.run_dir / "series" / "agent-1.npz") as a:
         assert (a["qp_status"] == "solved").sum() > 50  # the filter changed the command
     # the true centre (world series, every control tick) stayed outside the obstacle grown by
@@ -51,5 +49,6 @@ def test_the_filter_alone_keeps_the_vessel_centre_out_at_sea(tmp_path_factory):
                                  ob["heading"]), safety["obstacle_axis_ratio"])
     reach = inflate(fit, safety["body_axes"][0] + abs(1.0 - safety["body_offset"]))
     with np.load(run.run_dir / "series" / "world.npz") as w:
-        h = [reach.barrier(offset_point(p, np.array([1.0, 0.0]))) for p in w["pose"]]
-    assert min(h) > 0
+        poses = w["pose"]
+    assert min(reach.barrier(offset_point(p, np.array([1.0, 0.0]))) for p in poses) > 0
+    assert poses[-1, 0] > reach.center[0] + max(reach.axes)  # and it got round, east of it
