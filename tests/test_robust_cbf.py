@@ -25,8 +25,10 @@ from shoal.control.robust_cbf import (
     SeaBounds,
     gaussian_bound,
     lookahead_point,
+    rate_tightening,
     robust_obstacle_l2,
     robust_obstacle_row,
+    value_tightening,
 )
 from shoal.control.sampled_margin import obstacle_l2, sampled_margin
 from shoal.geometry.ellipse import Ellipse, box_corners, fit_to_box
@@ -100,6 +102,35 @@ def test_with_no_bound_the_row_is_the_nominal_row_and_margin():
             float(min(e.axes))
         assert np.isclose(robust_obstacle_l2(T, v, 2 * v, w, 1.0, b_o, SeaBounds()),
                           obstacle_l2(T, v, w, 1.0, b_o), rtol=1e-12)
+
+
+def test_the_generic_tightenings_bound_the_worst_error_of_any_quadratic_barrier():
+    """rate_tightening / value_tightening (the terms other rows can reuse) on random quadratic
+    barriers, convex or not (lip = |A|), with errors, rotations and disturbances drawn at and
+    within their bounds."""
+    rng = np.random.default_rng(5)
+    for _ in range(2000):
+        A = rng.normal(0, 1, (2, 2))
+        A = A + A.T
+        convex = rng.random() < 0.5
+        if convex:
+            A = A @ A
+        c = rng.normal(0, 2, 2)
+        lip = float(np.abs(np.linalg.eigvalsh(A)).max())
+        x_hat = rng.normal(0, 3, 2)
+        err, model, rate, dist = rng.uniform(0, 1, 4) * [1.0, 0.3, 3.0, 1.0]
+        x = x_hat + _disc(rng, err)
+        v_hat = _disc(rng, rate)
+        ang = rng.uniform(-model, model)  # |R v - v| = 2 |sin(ang / 2)| |v| <= model |v|
+        v = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]]) @ v_hat
+        d = _disc(rng, dist)
+        g_hat, g = A @ x_hat + c, A @ x + c
+        g_norm = float(np.hypot(*g_hat))
+        assert g @ (v + d) >= g_hat @ v_hat - rate_tightening(g_norm, lip, err, model, rate,
+                                                               dist) - ROUND
+        h = float(0.5 * x @ A @ x + c @ x)
+        h_hat = float(0.5 * x_hat @ A @ x_hat + c @ x_hat)
+        assert h >= h_hat - value_tightening(g_norm, lip, err, convex) - ROUND
 
 
 def test_the_controller_grows_the_obstacle_by_reach_and_lag_and_uses_the_derived_margin():

@@ -73,6 +73,25 @@ def lookahead_point(pose: np.ndarray, vel: np.ndarray, eps_x: float, tau: float)
     return np.array([float(pose[0]) + c * rx - s * ry, float(pose[1]) + s * rx + c * ry])
 
 
+def rate_tightening(g_norm: float, lip: float, state_error: float, model_error: float,
+                    rate: float, disturbance: float) -> float:
+    """E >= the worst loss of dh/dt over the errors, for a row built at the measured state
+    x_hat (|x - x_hat| <= state_error) with the gradient g = grad h(x_hat), |grad h(x) -
+    grad h(x_hat)| <= lip |x - x_hat|, the commanded rate v of the state (|v| <= rate), the
+    controller's input map off by at most model_error |v| (a heading error rotates it) and an
+    additive disturbance of norm <= disturbance:
+      grad h(x) . (v + d) >= g . v_hat - (|g| model_error + lip state_error) rate
+                             - (|g| + lip state_error) disturbance."""
+    return (g_norm * model_error + lip * state_error) * rate \
+        + (g_norm + lip * state_error) * disturbance
+
+
+def value_tightening(g_norm: float, lip: float, state_error: float, convex: bool) -> float:
+    """h(x) >= h(x_hat) - this for |x - x_hat| <= state_error: |g| e + lip e^2 / 2 (Taylor),
+    |g| e for a convex h (the quadratic term is >= 0)."""
+    return g_norm * state_error + (0.0 if convex else 0.5 * lip * state_error * state_error)
+
+
 def robust_obstacle_row(pose: np.ndarray, vel: np.ndarray, eps_x: float, center: np.ndarray,
                         H: np.ndarray, beta: float, margin: float, bounds: SeaBounds,
                         v_abs: float, omega: float) -> tuple[np.ndarray, float, float]:
@@ -106,8 +125,9 @@ def robust_obstacle_row(pose: np.ndarray, vel: np.ndarray, eps_x: float, center:
     V = box_speed(v_abs, omega, eps_x)
     W = V + tau * abs(w) * math.hypot(v, eps_x * w)
     d_q = bounds.d_v + bounds.d_omega * (eps_x + tau * V)
-    err = (g_norm * bounds.heading + lam * e_q) * W + (g_norm + lam * e_q) * d_q
-    return a, drift - err + beta * (h - g_norm * e_q - margin), h
+    err = rate_tightening(g_norm, lam, e_q, bounds.heading, W, d_q)
+    h_low = h - value_tightening(g_norm, lam, e_q, convex=True)
+    return a, drift - err + beta * (h_low - margin), h
 
 
 def robust_obstacle_l2(period: float, v_abs: float, v_span: float, omega: float,
