@@ -57,3 +57,36 @@ def test_crossing_order_follows_the_passing_times() -> None:
 def test_a_vehicle_that_stops_before_the_point_has_not_passed() -> None:
     traj = {1: np.column_stack([np.minimum(-5.0 + T, -0.5), np.zeros_like(T)])}
     assert crossing_order(T, traj, np.zeros(2), {1: np.array([1.0, 0.0])})["order"] == []
+
+
+def chatter(t0: float, creep: float) -> tuple[np.ndarray, np.ndarray]:
+    """Path speed v_d up to t0, then alternating +-v_d each sample (a fallback flipping the
+    rate) on top of a net `creep` (fraction of v_d); returns (speed, gamma)."""
+    flip = np.where(np.arange(T.size) % 2 == 0, V_D, -V_D)
+    speed = np.where(T < t0, V_D, flip + creep * V_D)
+    gamma = np.concatenate([[0.0], np.cumsum(speed[:-1]) * 0.1])
+    return speed, gamma
+
+
+def test_a_fleet_that_chatters_in_place_is_a_deadlock() -> None:
+    """|gamma_dot| stays at v_d, so the speed test alone sees no stall, but nobody gets
+    anywhere from t = 3 s: the net progress over more than 2 s is below 5 % of v_d."""
+    series = {i: chatter(3.0, 0.0) for i in (1, 2, 3)}
+    speeds = {i: s for i, (s, _) in series.items()}
+    gamma = {i: g for i, (_, g) in series.items()}
+    assert not detect_deadlock(T, speeds, V_D)["detected"]  # without gamma: speeds only
+    dl = detect_deadlock(T, speeds, V_D, gamma=gamma, path_length={i: 1e9 for i in gamma})
+    assert dl["detected"]
+    assert abs(dl["time_s"] - 3.0) <= 0.1 + 1e-9  # within one sample of the onset
+    assert dl["detected_at_s"] - dl["time_s"] > 2.0
+
+
+def test_chatter_that_still_progresses_or_ends_is_no_deadlock() -> None:
+    creeping = {i: chatter(3.0, 0.1) for i in (1, 2)}  # net 10 % of v_d forward
+    assert not detect_deadlock(T, {i: s for i, (s, _) in creeping.items()}, V_D,
+                               gamma={i: g for i, (_, g) in creeping.items()})["detected"]
+    stuck = {i: chatter(3.0, 0.0) for i in (1, 2)}
+    ended = {1: float(stuck[1][1][25]), 2: 1e9}  # vehicle 1 is at its path end by 2.5 s
+    assert not detect_deadlock(T, {i: s for i, (s, _) in stuck.items()}, V_D,
+                               gamma={i: g for i, (_, g) in stuck.items()},
+                               path_length=ended)["detected"]

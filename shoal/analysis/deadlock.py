@@ -3,7 +3,11 @@
 Pure functions on numpy arrays; the summary code reads the recording and calls them.
 
 Deadlock: every vehicle's path speed |gamma_dot_i| is below `ratio` * v_d (5 %) for more than
-`min_duration_s` (2 s) while no vehicle has reached its path end (gamma_i >= path length).
+`min_duration_s` (2 s) while no vehicle has reached its path end (gamma_i >= path length); or,
+when gamma is given, every vehicle's mean path speed over such a window,
+|gamma_i(t) - gamma_i(t - T)| / T with T > `min_duration_s`, is below `ratio` * v_d: a fleet
+whose rates chatter (fallbacks alternating forward and back) but that gets nowhere, so that
+nobody passes the crossing, is stalled as well although its path speeds are not small.
 
 Crossing order: vehicle i has passed the crossing point c at the first time its along-path
 coordinate (x_i(t) - c) . d_i changes from negative to non-negative, d_i its direction of
@@ -27,7 +31,8 @@ def detect_deadlock(t: np.ndarray, path_speed: Mapping[int, np.ndarray], v_d: fl
                     path_length: Mapping[int, float] | None = None,
                     ratio: float = DEADLOCK_SPEED_RATIO,
                     min_duration_s: float = DEADLOCK_MIN_DURATION_S) -> dict[str, Any]:
-    """First deadlock in the series, sampled at common times `t` (shape (T,)).
+    """First deadlock in the series, sampled at common times `t` (shape (T,)): a stall of the
+    path speeds, or (with `gamma`) of the net progress along the paths (module docstring).
 
     `path_speed[i]` (T,) are the gamma_dot_i; `positions[i]` (T, 2) the vehicle positions;
     `gamma[i]` (T,) and `path_length[i]` tell when vehicle i has reached its path end (if not
@@ -43,11 +48,13 @@ def detect_deadlock(t: np.ndarray, path_speed: Mapping[int, np.ndarray], v_d: fl
     slow = np.ones(t.size, bool)
     for i in ids:
         slow &= np.abs(np.asarray(path_speed[i], float)) < ratio * abs(v_d)
+    ended = np.zeros(t.size, bool)
     if gamma is not None and path_length is not None:
         for i in ids:
             if i in gamma and i in path_length:
-                reached = np.maximum.accumulate(np.asarray(gamma[i], float) >= path_length[i])
-                slow &= ~reached
+                ended |= np.maximum.accumulate(np.asarray(gamma[i], float) >= path_length[i])
+    slow &= ~ended
+    onset, found = None, None
     start = None
     for k in range(t.size):
         if not slow[k]:
@@ -56,13 +63,31 @@ def detect_deadlock(t: np.ndarray, path_speed: Mapping[int, np.ndarray], v_d: fl
         if start is None:
             start = k
         if t[k] - t[start] > min_duration_s:
-            where = {}
-            if positions is not None:
-                where = {i: [float(v) for v in np.asarray(positions[i], float)[start, :2]]
-                         for i in ids if i in positions}
-            return {"detected": True, "time_s": float(t[start]), "detected_at_s": float(t[k]),
-                    "positions": where}
-    return none
+            onset, found = start, k
+            break
+    if gamma is not None and all(i in gamma for i in ids):
+        # the shortest window (s, k] longer than min_duration_s ending at each sample k
+        s = np.searchsorted(t, t - min_duration_s, side="left") - 1
+        ok = s >= 0
+        k_idx = np.nonzero(ok)[0]
+        if k_idx.size:
+            s = s[ok]
+            span = t[k_idx] - t[s]
+            stuck = ~ended[k_idx]
+            for i in ids:
+                g = np.asarray(gamma[i], float)
+                stuck &= np.abs(g[k_idx] - g[s]) < ratio * abs(v_d) * span
+            hit = np.nonzero(stuck)[0]
+            if hit.size and (found is None or k_idx[hit[0]] < found):
+                onset, found = int(s[hit[0]]), int(k_idx[hit[0]])
+    if found is None:
+        return none
+    where = {}
+    if positions is not None:
+        where = {i: [float(v) for v in np.asarray(positions[i], float)[onset, :2]]
+                 for i in ids if i in positions}
+    return {"detected": True, "time_s": float(t[onset]), "detected_at_s": float(t[found]),
+            "positions": where}
 
 
 def crossing_order(t: np.ndarray, trajectories: Mapping[int, np.ndarray],

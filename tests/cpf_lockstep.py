@@ -1,0 +1,101 @@
+"""An in-process model of a lockstep CPF fleet without serialised decisions (docs/cpf.md): every
+vehicle solves tick k on its neighbours' PathInfo of tick k-1 (extrapolated by its age, as the
+agents do), integrators x += u dt, and Algorithm 1 runs on the reports of tick k-1; each agent
+receives the supervisor's new vector one or two ticks later (drawn from the seed), since the
+supervisor is not lockstepped with the agents."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from agents.controller import ControlOutput, Neighbour, Observation
+from agents.controllers import make_controller
+from shoal.analysis.deadlock import crossing_order, detect_deadlock
+from shoal.scenario import load
+from supervisor.priority import consistency_graph, consistent_priorities
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+
+
+@dataclass
+class LockstepRun:
+    t: np.ndarray
+    x: dict[int, np.ndarray]  # (T, 2) vehicle positions at the ticks
+    virtual: dict[int, np.ndarray]  # (T, 2) virtual points
+    gamma: dict[int, np.ndarray]
+    theta: dict[int, np.ndarray]
+    fallbacks: int
+    safety_distance: float
+    order: list[int] = field(default_factory=list)  # crossing order
+    deadlock: bool = False
+
+    @staticmethod
+    def _min_pair(xy: dict[int, np.ndarray]) -> float:
+        ids = sorted(xy)
+        return min(float(np.min(np.linalg.norm(xy[i] - xy[j], axis=1)))
+                   for a, i in enumerate(ids) for j in ids[a + 1:])
+
+    @property
+    def min_distance(self) -> float:
+        return self._min_pair(self.x)
+
+    @property
+    def min_virtual_distance(self) -> float:
+        return self._min_pair(self.virtual)
+
+
+def run_lockstep(scenario: str, duration: float, seed: int = 0,
+                 overrides: list[str] | None = None) -> LockstepRun:
+    scen = load(SCENARIOS / scenario, list(overrides or []))
+    rng = np.random.default_rng(seed)
+    dt = 1.0 / scen["run"]["control_rate"]
+    ctrls = {v["id"]: make_controller(v, scen, f"vehicles[{k}]")
+             for k, v in enumerate(scen["vehicles"])}
+    desired = {v["id"]: v.get("priority", v["id"]) for v in scen["vehicles"]}
+    gated = bool(scen.get("priorities", True))
+    x = {v["id"]: np.array(v["start"][:2], float) for v in scen["vehicles"]}
+    held = {i: dict(desired) for i in ctrls}  # the vector each agent holds
+    pending: list[tuple[int, int, dict[int, int]]] = []  # (tick due, agent, vector)
+    last: dict[int, ControlOutput] = {}
+    reports: dict[int, set[int]] = {}
+    series: dict[str, dict[int, list]] = {k: {i: [] for i in ctrls}
+                                          for k in ("x", "virtual", "gamma", "theta")}
+    fallbacks = 0
+    ticks = int(round(duration / dt))
+    for tick in range(ticks):
+        t = tick * dt
+        if gated and reports:
+            vec = consistent_priorities(desired, consistency_graph(reports, nodes=desired))
+            pending += [(tick + int(rng.integers(0, 2)), i, vec) for i in ctrls]
+        pending, due = [p for p in pending if p[0] > tick], [p for p in pending if p[0] <= tick]
+        for _, i, vec in due:
+            held[i] = vec
+        fresh: dict[int, ControlOutput] = {}
+        for i in ctrls:
+            nbs = {j: Neighbour(j, t - dt, t, o.gamma, o.gamma_dot, np.array([*x[j], 0.0]) -
+                                np.array([*o.u, 0.0]) * dt, o.u, dict(o.path_extra))
+                   for j, o in last.items() if j != i}
+            obs = Observation(t, dt, tick, np.array([*x[i], 0.0]), np.zeros(2), nbs,
+                              priorities=held[i] if gated else {})
+            fresh[i] = ctrls[i].step(obs)
+        reports = {i: set(o.qp.active) | set(o.qp.active_gamma) for i, o in fresh.items()}
+        for i, o in fresh.items():
+            fallbacks += int(o.qp.fallback)
+            series["x"][i].append(x[i].copy())
+            series["virtual"][i].append(ctrls[i].path.point(o.gamma))
+            series["gamma"][i].append(o.gamma)
+            series["theta"][i].append(o.gamma_dot)
+            x[i] = x[i] + np.asarray(o.u, float) * dt
+        last = fresh
+    arr = {k: {i: np.array(v) for i, v in s.items()} for k, s in series.items()}
+    tt = np.arange(ticks) * dt
+    paths = {i: c.path for i, c in ctrls.items()}
+    dirs = {i: p.tangent(0.0) for i, p in paths.items()}
+    order = crossing_order(tt, arr["x"], np.zeros(2), dirs)["order"]
+    dead = detect_deadlock(tt, arr["theta"], float(scen["controller"].get("v_d", 2.0)),
+                           arr["x"], arr["gamma"], {i: p.length for i, p in paths.items()})
+    return LockstepRun(tt, arr["x"], arr["virtual"], arr["gamma"], arr["theta"], fallbacks,
+                       float(scen["cpf"]["safety_distance"]), order, bool(dead["detected"]))
