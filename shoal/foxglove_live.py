@@ -49,6 +49,9 @@ from shoal.transport import Bus
 DEFAULT_PORT = 8765
 PAUSED = "paused"  # the parameter
 POLL_S = 0.2  # wall s the main loop waits for the inbox before checking `stop`
+# ticks a bridge that cannot keep up still shows, newest first: with the world's 10 Hz default
+# control rate, 2 s of sim time; what is older than that is history (the recording has it)
+MAX_BEHIND = 20
 TOKEN = ("bridge", "foxglove")  # liveliness token alive/bridge/foxglove
 
 
@@ -93,7 +96,7 @@ class LiveFoxglove:
         self.sim_ns = 0
         self.paused = False
         self.stopped = threading.Event()  # a FleetControl 'stop' was seen
-        self.counts = {"ticks": 0, "logged": 0, "malformed": 0, "controls": 0}
+        self.counts = {"ticks": 0, "logged": 0, "malformed": 0, "controls": 0, "skipped": 0}
         self.server = foxglove.start_server(
             name=f"shoal {run}", host=host, port=port, context=self.context,
             capabilities=[Capability.Time, Capability.Parameters, Capability.Services],
@@ -131,19 +134,25 @@ class LiveFoxglove:
 
     def drain(self, timeout: float = 0.0) -> int:
         """Handle what was handed over, waiting at most `timeout` s for the first item;
-        returns the items handled."""
-        n = 0
+        returns the items handled. A bridge that fell behind shows the newest MAX_BEHIND
+        ticks and skips (counts) the older ones: a viewer wants the fleet as it is now."""
         try:
-            item = self.inbox.get(timeout=timeout) if timeout > 0 else self.inbox.get_nowait()
+            first = self.inbox.get(timeout=timeout) if timeout > 0 else self.inbox.get_nowait()
         except queue.Empty:
             return 0
+        items = [first]
         while True:
-            self._handle(*item)
-            n += 1
             try:
-                item = self.inbox.get_nowait()
+                items.append(self.inbox.get_nowait())
             except queue.Empty:
-                return n
+                break
+        records = [i for i, item in enumerate(items) if item[0] == "record"]
+        skip = set(records[:-MAX_BEHIND]) if len(records) > MAX_BEHIND else set()
+        self.counts["skipped"] += len(skip)
+        for i, item in enumerate(items):
+            if i not in skip:
+                self._handle(*item)
+        return len(items) - len(skip)
 
     def _handle(self, kind: str, key: str, payload: Any) -> None:
         if kind == "record":

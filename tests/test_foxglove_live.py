@@ -33,7 +33,7 @@ from proto import (
     encode,
 )
 from shoal.cli import main
-from shoal.foxglove_live import LiveFoxglove
+from shoal.foxglove_live import MAX_BEHIND, LiveFoxglove
 from shoal.mavlink.geo import Origin, geodetic_from_local
 from shoal.scenario import load
 from shoal.transport import MemoryBus, free_port
@@ -144,6 +144,19 @@ def test_malformed_fleet_messages_are_counted_not_fatal(live):
     bridge.drain()
     assert bridge.counts["malformed"] == 2 and bridge.counts["ticks"] == 1
     client.wait(lambda: "/tf" in client.channels, "the channels of the good record")
+
+
+def test_a_bridge_that_fell_behind_shows_the_newest_ticks(live):
+    bus, bridge, client = live
+    drain_until(bridge, lambda: "/events" in bridge.subscribed, "the viewer's subscriptions")
+    for tick in range(MAX_BEHIND + 30):
+        bus.publish(Keys(RUN).record, record(tick))
+    bus.publish(Keys(RUN).events, encode(Event(t=0.5, level="info", source="t", text="kept")))
+    bridge.drain()
+    assert (bridge.counts["ticks"], bridge.counts["skipped"]) == (MAX_BEHIND, 30)
+    client.wait(lambda: client.times[-1:] == [(MAX_BEHIND + 29) * 10**8], "the newest tick")
+    assert client.times[0] == 30 * 10**8  # the oldest shown is the 30th: older ones skipped
+    client.wait(lambda: client.count("/events"), "the event (events are never skipped)")
 
 
 def test_bridge_foxglove_errors_are_one_line(tmp_path, capsys):
