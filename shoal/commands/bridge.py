@@ -36,7 +36,7 @@ def foxglove_argv(port: int, origin: str | None = None) -> list[str]:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    parser = subparsers.add_parser("bridge", help="bridge a run to a ground station",
+    parser = subparsers.add_parser("bridge", help="bridge a run to a ground station or Foxglove",
                                    description=__doc__)
     kinds = parser.add_subparsers(dest="bridge_kind", metavar="KIND", required=True)
     p = kinds.add_parser("mavlink", help="MAVLink telemetry and pause/resume commands",
