@@ -12,7 +12,7 @@ from synthetic_run import SCENARIO, write_run
 from proto import Diagnostics, Event, PathInfo, VehicleState
 from shoal.errors import ScenarioError
 from shoal.foxglove import SCENE_HZ, FoxgloveConverter, topics_of
-from shoal.mavlink.geo import DEFAULT_ORIGIN, Origin, geodetic_from_local
+from shoal.mavlink.geo import DEFAULT_ORIGIN, Origin, geodetic_from_local, origin_of
 from shoal.scenario import load
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -91,6 +91,9 @@ def test_fixes_use_the_scenario_origin(tmp_path):
     assert fix["altitude"] == 12.0
     with pytest.raises(ScenarioError, match="world.origin"):
         FoxgloveConverter(load(tmp_path / "s.toml", ["world.origin=[95.0, 0.0, 0.0]"]))
+    assert origin_of(sc, "41.0,-8.0") == Origin(41.0, -8.0)  # a bridge's --origin wins
+    assert origin_of(sc) == Origin(38.7, -9.1, 12.0)
+    assert origin_of(load(tmp_path / "s.toml")) == DEFAULT_ORIGIN  # Leixoes by default
 
 
 def test_the_live_bridge_advertises_every_topic_the_converter_writes(tmp_path):
