@@ -32,7 +32,9 @@ from proto import (
     decode,
     encode,
 )
+from shoal.attach import attach
 from shoal.cli import main
+from shoal.errors import ShoalError
 from shoal.foxglove_live import MAX_BEHIND, LiveFoxglove
 from shoal.mavlink.geo import Origin, geodetic_from_local
 from shoal.scenario import load
@@ -177,6 +179,21 @@ def test_bridge_foxglove_errors_are_one_line(tmp_path, capsys):
     assert err.startswith(f"shoal bridge: --port {port}: cannot serve:") and "\n" not in err
     assert main(["run", str(tmp_path / "s.toml"), "--origin", "95,0"]) == 1
     assert "latitude in [-89, 89]" in capsys.readouterr().err
+
+
+def test_attach_reads_the_run_endpoint_and_the_bridge_credentials(tmp_path):
+    (tmp_path / "scenario.toml").write_text(SCENARIO)
+    (tmp_path / "run.json").write_text(json.dumps({
+        "run_id": "r-1", "endpoint": "tcp/127.0.0.1:7447", "mode": "client", "auth": True}))
+    with pytest.raises(ShoalError, match="no 'bridge' credentials"):
+        attach(tmp_path, "bridge")
+    (tmp_path / "credentials").mkdir()
+    (tmp_path / "credentials" / "bridge.password").write_text("s3cret\n")
+    found = attach(tmp_path, "bridge")
+    assert (found.run_id, found.scenario) == ("r-1", tmp_path / "scenario.toml")
+    opts = found.options
+    assert (opts.mode, opts.connect, opts.user, opts.password) == (
+        "client", ["tcp/127.0.0.1:7447"], "bridge", "s3cret")
 
 
 # --- through a real fleet --------------------------------------------------------------------
