@@ -46,7 +46,6 @@ from shoal.foxglove import SCHEMAS, FoxgloveConverter, encode_json, topics_of
 from shoal.mavlink.geo import Origin
 from shoal.transport import Bus
 
-DEFAULT_PORT = 8765
 PAUSED = "paused"  # the parameter
 POLL_S = 0.2  # wall s the main loop waits for the inbox before checking `stop`
 # ticks a bridge that cannot keep up still shows, newest first: with the world's 10 Hz default
@@ -84,7 +83,7 @@ class LiveFoxglove:
     """Serves run `run` to Foxglove on host:port (port 0: any free port, see `port`)."""
 
     def __init__(self, bus: Bus, run: str, scenario: dict[str, Any],
-                 origin: Origin | None = None, port: int = DEFAULT_PORT,
+                 origin: Origin | None = None, port: int = 0,
                  host: str = "127.0.0.1") -> None:
         self.bus, self.keys = bus, Keys(run)
         self.converter = FoxgloveConverter(scenario, origin)
