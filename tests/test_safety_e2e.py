@@ -39,8 +39,8 @@ def road(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def road6(tmp_path_factory):  # the junction waves of 1-3 and 4/6; 1 and 2 exit at ~21.4 s
-    return _run(tmp_path_factory, "road_3way_6", "--duration", "22")
+def road6(tmp_path_factory):  # v_d = 6 m/s ([ref]), the full 40 s: the last goal at ~28.5 s
+    return _run(tmp_path_factory, "road_3way_6")
 
 
 def _agent(run, vid: int) -> dict[str, np.ndarray]:
@@ -96,14 +96,14 @@ def test_an_infeasible_qp_falls_back_and_is_reported(tmp_path_factory):
     assert diags and all(d.qp_status == "fallback" for d in diags)
 
 
-def _road_checks(run, exited: list[int]) -> None:
+def _road_checks(run, exited: list[int], avoided: list[int] | None = None) -> None:
     s = run.summary
     _assert_safe(s)
     assert s["safety"]["barrier_min"]["vehicle"] is not None
     assert s["safety"]["barrier_min"]["lane"] is not None
     assert s["goals"]["total"] == len(s["vehicles"])
     assert sorted(int(v) for v, t in s["goals"]["times_s"].items() if t) == exited
-    for vid in exited:
+    for vid in exited if avoided is None else avoided:
         e = _agent(run, vid)["v_path_error"]
         assert e.max() > 1.0, vid  # it left its path to avoid ...
         assert (e[int(np.argmax(e)):] < PATH_BACK).any() and e[-1] < PATH_BACK, vid  # ... and back
@@ -114,6 +114,11 @@ def test_two_road_vehicles_cross_the_junction_safely(road):
     assert road.summary["qp"]["solves"] == 2 * 751
 
 
-def test_six_road_vehicles_keep_apart_and_inside_the_lanes(road6):
-    _road_checks(road6, exited=[1, 2])  # the full 40 s run: all 6 exit (docs/safety.md)
-    assert road6.summary["qp"]["solves"] == 6 * 1101
+def test_six_road_vehicles_at_6_m_s_keep_apart_and_inside_the_lanes_and_all_arrive(road6):
+    s = road6.summary
+    # 0 violations in the world's exact check, 0 fallbacks, every path end reached
+    _road_checks(road6, exited=[1, 2, 3, 4, 5, 6], avoided=[1, 2])
+    assert s["qp"]["solves"] == 6 * 2001
+    assert s["mode"] == "lockstep" and s["lockstep"]["wait_timeouts_total"] == 0
+    for vid in range(1, 7):  # never needed the fallback's stop or relaxed vehicle rows
+        assert (_agent(road6, vid)["v_fallback_mode"] == 0).all()

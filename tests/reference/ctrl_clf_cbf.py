@@ -58,7 +58,7 @@ class ClfCbfPathFollowing:
         world = scenario["world"]
         self.eps = param(p, "eps", [1.5, 0.0], pk)  # [ref] eps_x = 1.5 m
         self.v_d = param(p, "v_d", 6.0, pk)  # m/s along the path ([ref] 6 and 8)
-        self.k_e = param(p, "k_e", 1.0, pk)
+        self.k_e = param(p, "k_e", self.v_d, pk)  # default v_d, as clf_cbf
         self.alpha = param(p, "alpha", 2.0, pk)  # CLF rate (4.7)
         self.beta_vehicle = param(p, "beta_vehicle", 1.0, pk)  # (4.18), [ref] 1
         self.beta_lane = param(p, "beta_lane", 5.0, pk)  # (4.22), [ref] 5
