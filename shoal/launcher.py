@@ -48,6 +48,7 @@ RESTART_UP_TIMEOUT_S = 15.0  # wall s the clock waits for a restarted process's 
 RESTART_UP_RETRIES = 2  # a restarted process not up by then is killed and started again
 
 
+FINAL_GRACE_S = 2.0  # wall s between an agent's exit on the final Clock and the launcher's view
 BRIDGES = ("bridge", "foxglove")  # viewers: one that dies mid-run is warned about, not fatal
 
 
@@ -457,9 +458,24 @@ class Launcher:
             if c.role in ("recorder", "supervisor", "router", *BRIDGES, "world"):
                 if c.role != "world":
                     return c  # exited 0 on its own before the end: still a failure
-            elif c.role == "agent" and not (world_done or self.final):
+            elif c.role == "agent" and not (world_done or self.final) \
+                    and not self.run_ending():
                 return c
         return None
+
+    def run_ending(self) -> bool:
+        """An agent exited 0: it saw the world's final Clock, which reaches the launcher as
+        the final progress Clock a moment later (another message, maybe another route). Wait
+        for that or for the world's exit, at most FINAL_GRACE_S (counted if it times out)."""
+        world = self.by_role("world")[0]
+        deadline = time.monotonic() + FINAL_GRACE_S
+        while not self.final and world.proc.poll() is None:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                self.wait_timeouts["final"] += 1
+                return False
+            self.pump(min(left, 0.05))
+        return True
 
     def run(self) -> int:
         self.plan()

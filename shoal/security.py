@@ -13,9 +13,10 @@ here from the scenario, decides which user may put on which key (default deny):
 
 Everyone may subscribe and query under shoal/<run>/**; each user may declare only its own
 liveliness token (world alive/world/0, agent-<id> alive/agent/<id>, supervisor, recorder, bridge
-alive/bridge/mavlink or foxglove): agent 1 cannot make the fleet believe vehicle 2 is alive. The router forwards
-(egress) every put and token. Credentials are generated per run (secrets.token_urlsafe) into
-RUN_DIR/credentials/ (directory 0700, files 0600) or read from a `user:password` file.
+alive/bridge/mavlink or foxglove): agent 1 cannot make the fleet believe vehicle 2 is alive.
+The router forwards (egress) every put and token. Credentials are generated per run
+(secrets.token_urlsafe) into RUN_DIR/credentials/ (directory 0700, files 0600) or read from a
+`user:password` file.
 """
 
 from __future__ import annotations

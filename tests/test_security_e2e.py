@@ -74,7 +74,10 @@ def test_no_one_declares_another_vehicles_liveliness(tmp_path):
         events: list[tuple[str, bool]] = []
         watch = wait_for(lambda: _try(lambda: _session(info, out, "launcher")), "the router")
         watch.watch_alive(f"{alive}/**", lambda k, up: events.append((k, up)))
-        wait_for(lambda: (f"{alive}/agent/2", True) in events, "the fleet's own tokens")
+        ticks: list[bytes] = []
+        watch.subscribe(f"shoal/{info['run_id']}/world/progress", lambda k, p: ticks.append(p))
+        wait_for(lambda: ticks, "the fleet under way (every process up, the bridge too)")
+        assert (f"{alive}/agent/2", True) in events
         agent1 = _session(info, out, "agent-1")
         agent1.token(f"{alive}/agent/9")  # a vehicle that is not there
         agent1.token(f"{alive}/world/0")  # a second world

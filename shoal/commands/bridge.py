@@ -4,8 +4,11 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
+import sys
 import threading
+from collections.abc import Callable
 from pathlib import Path
 
 from shoal.errors import ShoalError
@@ -53,7 +56,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", required=True, help="resolved scenario file")
     p.add_argument("--run-dir", default=None, help="run directory (unused by the bridge)")
     add_zenoh_arguments(p)
-    p.set_defaults(func=run_mavlink)
+    p.set_defaults(func=_exiting(run_mavlink))
 
     f = kinds.add_parser(
         "foxglove", help="watch a running fleet live in Foxglove (WebSocket)",
@@ -73,7 +76,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     f.add_argument("--run", default=None, help="run id (instead of --run-dir's run.json)")
     f.add_argument("--scenario", default=None, help="resolved scenario file (with --run)")
     add_zenoh_arguments(f)
-    f.set_defaults(func=run_foxglove)
+    f.set_defaults(func=_exiting(run_foxglove))
 
 
 def run_mavlink(args: argparse.Namespace) -> int:
@@ -107,6 +110,18 @@ def run_mavlink(args: argparse.Namespace) -> int:
         bridge.close()
         bridge_bus.close()
     return 0
+
+
+def _exiting(run: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Namespace], int]:
+    """Run a bridge, then leave at once (os._exit) once its sessions are closed: Zenoh's threads
+    can hold the interpreter's shutdown, and a SIGTERM during that shutdown (the launcher
+    stopping it) finds no Python handler left and kills it (exit -15, a failed run)."""
+    def wrapped(args: argparse.Namespace) -> int:
+        code = run(args)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return wrapped
 
 
 def run_foxglove(args: argparse.Namespace) -> int:
