@@ -424,17 +424,22 @@ class Launcher:
             {"planned": [f.as_dict() for f in self.faults], "log": self.fault_log}, indent=1))
 
     def show_progress(self, wall0: float, last: list[float]) -> None:
+        """A progress line on stderr (stdout keeps the results): sim time, percent, speed and
+        the wall time left at the speed so far; redrawn on a terminal, every 10 % otherwise."""
         if self.opts.quiet:
             return
         dur = self.scenario["run"]["duration"]
         wall = time.monotonic() - wall0
         ratio = self.progress_t / wall if wall > 0 else 0.0
-        line = f"sim {self.progress_t:8.1f} / {dur:g} s   x{ratio:6.1f} real time"
-        if sys.stdout.isatty():
-            print("\r" + line, end="", flush=True)
+        pct = 100.0 * self.progress_t / dur if dur > 0 else 100.0
+        eta = f"{(dur - self.progress_t) / ratio:6.0f} s left" if ratio > 0 else "     ? s left"
+        line = (f"sim {self.progress_t:8.1f} / {dur:g} s {pct:5.1f} %   x{ratio:6.1f} real time"
+                f"   {eta}")
+        if sys.stderr.isatty():
+            print("\r" + line, end="", file=sys.stderr, flush=True)
         elif self.progress_t >= last[0] + 0.1 * dur:
             last[0] = self.progress_t
-            print(line, flush=True)
+            print(line, file=sys.stderr, flush=True)
 
     def bridge_lost(self, c: Child) -> None:
         """Warn once: telemetry to the ground station stopped, the run goes on without it."""
@@ -524,8 +529,8 @@ class Launcher:
         except KeyboardInterrupt:
             interrupted = True
         finally:
-            if not self.opts.quiet and sys.stdout.isatty():
-                print()
+            if not self.opts.quiet and sys.stderr.isatty():
+                print(file=sys.stderr)
             with deferred_interrupts() as again:  # a second Ctrl-C/SIGTERM must not cut the
                 self.stop_all(failure is not None or interrupted)  # cleanup short (orphans)
             interrupted |= again()
