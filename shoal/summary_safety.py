@@ -23,7 +23,22 @@ def safety(d: RunData) -> dict[str, Any]:
         barrier[cls] = min(mins) if mins else None
     return {"safety": {"violations": world.get("violations"),
                        "min_clearance_m": _num(world.get("min_clearance_m")),
-                       "barrier_min": barrier}}
+                       "barrier_min": barrier,
+                       "sampled_margins": sampled_margins(d.scenario)}}
+
+
+def sampled_margins(scenario: dict[str, Any]) -> dict[str, Any]:
+    """The margins the controllers derive at start-up (docs/safety.md "Sampled-data margins")
+    and the scenario terms their bound takes as 0 or exact (`unmodelled`)."""
+    from shoal.control.sampled_margin import margins_for_scenario
+
+    try:
+        m = margins_for_scenario(scenario)
+    except (ValueError, KeyError) as exc:
+        return {"error": str(exc)}
+    return {"period_s": m.period, "obstacle": m.obstacle, "lane": m.lane, "vehicle": m.vehicle,
+            "cpf_inner": m.cpf_inner, "cpf_outer": m.cpf_outer, "l2": m.l2,
+            "unmodelled": m.unmodelled}
 
 
 def _goal_total(vehicle: dict[str, Any]) -> int:
