@@ -10,7 +10,8 @@ After each tick's commands are in (lockstep) or its deadline passed (realtime) t
 one TickRecord: the tick's Clock and every Command it received since the last record, as the
 original bytes, so the recorder and the supervisor get one message per tick, not one per
 vehicle. The record and the exact safety check of the substeps are put/done right after the
-next Clock went out (`bookkeeping`), while the agents compute: the tick does not wait for
+next Clock went out (`bookkeeping`), while the agents compute (lockstep), or once the tick's
+commands are in (realtime: the agents' steps get the cores first); the tick does not wait for
 them. A progress Clock (no measurements) goes to the launcher at most every PROGRESS_S.
 
 Failsafe for a vehicle whose commands stop: hold its last command for world.failsafe_hold_s of
@@ -310,12 +311,16 @@ class World:
             self.publish_tick(k, t)
             self.log.append(t=t, pose=self.x[:, :3].ravel().copy(),
                             vel=self.x[:, 3:5].ravel().copy())
-            self.bookkeeping()
+            if not realtime:  # lockstep: while the agents compute (nothing else to wait for)
+                self.bookkeeping()
             if k == self.ticks and realtime:
                 break
             if realtime:  # take the commands that arrive by the tick's wall deadline, also
-                # those still queued when the world itself is behind (they were in time)
+                # those still queued when the world itself is behind (they were in time);
+                # the bookkeeping waits until they are in: the agents' steps come first
                 self.tick_deadline = wall0 + (k + 1) * self.dt
+                run_until(self._all_in, max(0.0, self.tick_deadline - time.monotonic()))
+                self.bookkeeping()
                 run_until(lambda: False, max(0.0, self.tick_deadline - time.monotonic()))
                 self.node.drain()
             elif not run_until(self._all_in, timeout) and not stop.is_set():
