@@ -1,7 +1,9 @@
-"""The shipped winding-road scenario (sec. 4.2.3 layout): the road is one a car fits on."""
+"""The shipped winding-road scenario (sec. 4.2.3 layout): the road is one a car fits on, and
+three vehicles at the [ref] speeds get through it safely."""
 
 import numpy as np
-from fleet import SCENARIOS
+import pytest
+from fleet import SCENARIOS, run_fleet
 
 from shoal import scenario as sc
 from shoal.geometry.body import vehicle_body
@@ -26,3 +28,18 @@ def test_road_winding_3_has_three_11_point_lanes_and_bodies_on_their_paths_clear
             for curve in lanes.values():
                 # the body as the controllers inflate it ([controller].margin) fits too
                 assert lane_barrier(curve, pose, body.axes + margin).h > 0
+
+
+@pytest.mark.e2e
+def test_three_vehicles_at_6_and_8_m_s_through_the_narrowing_junction_all_arrive_safely(
+        tmp_path):
+    # separate OS processes over Zenoh in lockstep, the world's exact check every physics step
+    run = run_fleet(tmp_path / "run", str(SCENARIOS / "road_winding_3.toml"))
+    assert run.proc.returncode == 0, run.proc.stderr
+    s = run.summary
+    assert s["mode"] == "lockstep" and s["lockstep"]["wait_timeouts_total"] == 0
+    assert s["safety"]["violations"] == 0 and s["safety"]["min_clearance_m"] > 0
+    assert s["safety"]["barrier_min"]["lane"] >= -1e-6  # the controllers' lane barriers too
+    assert s["qp"]["fallbacks"] == 0 and s["qp"]["infeasible"] == 0
+    assert s["goals"]["reached"] == s["goals"]["total"] == 3  # every path end
+    assert s["safety"]["sampled_margins"]["unmodelled"] == []  # the bound covers this run
