@@ -8,6 +8,7 @@ and raises ScenarioError with the key it read.
 from __future__ import annotations
 
 import copy
+import math
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -162,6 +163,18 @@ def _check_type(key: str, value: Any, default: Any) -> Any:
     return value
 
 
+def _check_finite(node: Any, key: str) -> None:
+    """Every number of a scenario is finite (TOML allows nan and inf; no key means them)."""
+    if isinstance(node, float) and not math.isfinite(node):
+        raise ScenarioError(key or "(top)", f"expected a finite number, got {node!r}")
+    if isinstance(node, dict):
+        for k, v in node.items():
+            _check_finite(v, f"{key}.{k}" if key else str(k))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            _check_finite(v, f"{key}.{i}")
+
+
 def resolve(data: dict[str, Any], name: str) -> dict[str, Any]:
     """Fill defaults and validate the generic structure. Returns a new dict."""
     out = copy.deepcopy(data)
@@ -173,6 +186,7 @@ def resolve(data: dict[str, Any], name: str) -> dict[str, Any]:
         out[key] = _check_type(key, out.get(key, default), default)
     if not out["name"]:
         out["name"] = name
+    _check_finite(out, "")
     bad = sorted(set(out["name"]) & KEY_CHUNK_FORBIDDEN)
     if bad or not out["name"].isprintable() or any(c.isspace() for c in out["name"]):
         raise ScenarioError("name", f"{out['name']!r} is not usable in a Zenoh key (every run's "
