@@ -7,6 +7,8 @@ shoal/control/sampled_margin.py instead of the constant h_margin = 0.01; the ref
 disturbance, noise or lag terms, which are 0 in the benchmark case), and one in both for
 clf_cbf (its lane rows carry the derived lane margin of margins_for_scenario scaled by the
 command gauge rho(u), and a fallback never softens a lane or obstacle row: a QP with only the
-vehicle rows relaxed, else stop; shoal/control/cbf.py). Kept as the equivalence
+vehicle rows relaxed, else stop; shoal/control/cbf.py), and one in both for cpf (the shared
+pair rows of docs/cpf.md filter the gated QPs' rate and command: cpf_shared.py, ctrl_cpf.py,
+copies of shoal/control/cpf_shared.py and agents/controllers/cpf.py). Kept as the equivalence
 reference of tests/test_controller_speedups.py and the "before" column of
 benchmarks/controllers.py; not used by Shoal itself."""

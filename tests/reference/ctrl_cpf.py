@@ -16,13 +16,21 @@ its on-time age: the PathInfo period or one control period, whichever is longer)
 last known position grown by its reach, sqrt(2) u_max age (plus the current), closing in at
 that speed: the one-sided row (4.27r) with u_hat_j = 0, du_j = sqrt(2) u_max, D_s + reach.
 
+Shared pair rows (docs/cpf.md, `shoal.control.cpf_shared`): with priorities, the gated QPs
+give a nominal rate and command, computed toward what the higher-priority neighbours announced
+they want (PathInfo extra free_rate, free_ux, free_uy); the applied ones are the closest that
+keep the shared rows (4.30s)/(4.27s) toward every neighbour heard on time, which hold D_s with
+every neighbour deciding at the same time on estimates one tick old. `shared = false` restores
+the gated QPs alone.
+
 Config ([controller] or the vehicle's params): v_d, p1, alpha1, beta1, p2, alpha2, beta2,
-theta_max, active_tol, reciprocal, stale_after; [cpf] safety_distance (D_s, shared by the fleet);
-world.u_max bounds u.
+theta_max, active_tol, reciprocal, stale_after, shared, pair_rate; [cpf] safety_distance (D_s,
+shared by the fleet); world.u_max bounds u.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -42,8 +50,10 @@ from .cpf import (
     higher_priority,
     safe_pf_command,
 )
+from .cpf_shared import shared_command, shared_rate
 
 RELEASE_DISTANCE = 2.0  # x D_s: a trapped vehicle's swap ends this far from the other [ours]
+PAIR_RATE = 10.0  # 1/s, beta of the shared pair rows (4.30s)/(4.27s): docs/cpf.md [ours]
 DEFAULT_SAFETY_DISTANCE = 1.0  # m, D_s when the scenario has no [cpf] table (thesis: unstated)
 
 
@@ -105,6 +115,8 @@ class CooperativePathFollowing:
         self.overtaken: int | None = None  # neighbour this vehicle overtakes while trapped
         self.theta_prev: float | None = None  # last rate and command (rate bounds, 4.30r/4.27r)
         self.u_prev: np.ndarray | None = None
+        self.shared = bool(param(p, "shared", True, pk))
+        self.pair_rate = self._positive(p, "pair_rate", PAIR_RATE, pk)
 
     @staticmethod
     def _positive(p: dict[str, Any], name: str, default: float, pk: str) -> float:
@@ -180,28 +192,62 @@ class CooperativePathFollowing:
         if acked:
             higher.discard(self.overtaken)
         kept = higher if self.gated else set(obs.neighbours)
-        outer_nb, inner_nb, gammas, dists = [], [], [], []
+        outer_nb, inner_nb, pairs, gammas, dists = [], [], [], [], []
         for j in sorted(obs.neighbours):
-            est, gamma_j = self._estimate(obs.neighbours[j], obs.t)
+            nb = obs.neighbours[j]
+            est, gamma_j = self._estimate(nb, obs.t)
             gammas.append(gamma_j)
-            x_j = np.asarray(obs.neighbours[j].pose, float)[:2]
+            x_j = np.asarray(nb.pose, float)[:2]
             dists.append(float(np.hypot(*(x - x_j))))
-            if j not in kept or est is None:
+            if est is None:
+                continue
+            fresh = obs.t - nb.t <= self.stale_after
+            if self.gated and fresh and self.shared:
+                pairs.append(est)  # (4.30s)/(4.27s) with its previous rate and command
+                # the gated rows (4.33)-(4.34) toward what j announced it wants
+                est = replace(est, theta=float(nb.extra.get("free_rate", est.theta)),
+                              u=np.array([nb.extra.get("free_ux", est.u[0]),
+                                          nb.extra.get("free_uy", est.u[1])]))
+            if j not in kept:
                 continue
             # j also implements the barrier toward i unless it has the higher known priority
             # (or has not been heard lately: then it may not hear us either)
             est.mutual = (not self.gated or self.id not in priorities
-                          or j not in priorities) \
-                and obs.t - obs.neighbours[j].t <= self.stale_after
+                          or j not in priorities) and fresh
             outer_nb.append(est)
             inner_nb.append(est)
         outer = cooperative_rate(self.gamma, x_d, grad, outer_nb, self.gains,
                                  theta_prev=self.theta_prev, dt=obs.dt)
-        theta = float(outer.value)
-        inner = safe_pf_command(x, x_d, grad, theta, inner_nb, self.gains, u_prev=self.u_prev,
-                                dt=obs.dt)
+        theta_free = float(outer.value)
+        inner = None
+        relaxed = {"nominal_relaxed": 0.0}
+        if pairs and self.theta_prev is not None and self.u_prev is not None:
+            # shared pair rows (docs/cpf.md): the gated QPs give the nominal rate and command
+            # (their rows toward higher vehicles only shape it: a nominal without a solution
+            # takes its least-violating value and is counted in `nominal_relaxed`); D_s is
+            # kept by the pair rows, which the applied values always satisfy unless reported
+            shared = shared_rate(theta_free, x_d, grad, pairs, self.pair_rate,
+                                 self.gains.safety_distance, self.theta_prev)
+            theta = float(shared.value)
+            nominal = safe_pf_command(x, x_d, grad, theta, inner_nb, self.gains,
+                                      u_prev=self.u_prev, dt=obs.dt)
+            u_free = np.asarray(nominal.value, float)
+            cmd = shared_command(u_free, x, pairs, self.pair_rate, self.gains.safety_distance,
+                                 self.u_prev, self.gains.u_max)
+            relaxed["nominal_relaxed"] = float(outer.fallback) + float(nominal.fallback)
+            trapped = outer
+            outer = replace(outer, value=shared.value, status=shared.status,
+                            solve_us=outer.solve_us + shared.solve_us, fallback=shared.fallback)
+            inner = replace(nominal, value=np.asarray(cmd.value, float), status=cmd.status,
+                            solve_us=nominal.solve_us + cmd.solve_us, fallback=cmd.fallback)
+        else:
+            theta = theta_free
+            inner = safe_pf_command(x, x_d, grad, theta, inner_nb, self.gains,
+                                    u_prev=self.u_prev, dt=obs.dt)
+            u_free = np.asarray(inner.value, float)
+            trapped = outer
         self.theta_prev, self.u_prev = theta, np.asarray(inner.value, float).copy()
-        self._update_overtake(outer, priorities, x_d, obs, outer_nb)
+        self._update_overtake(trapped, priorities, x_d, obs, outer_nb)
         failed = [r.status for r in (outer, inner) if r.status != "solved"]
         report = QPReport(status=failed[0] if failed else "solved",
                           solve_us=outer.solve_us + inner.solve_us,
@@ -215,6 +261,7 @@ class CooperativePathFollowing:
             "priority": float(priorities.get(self.id, self.desired[self.id])),
             "n_active": float(len(inner.active)), "n_active_gamma": float(len(outer.active)),
             "overtake": float(-1 if self.overtaken is None else self.overtaken),
+            **relaxed,
         }
         if dists:
             values["min_distance"] = min(dists)
@@ -224,6 +271,8 @@ class CooperativePathFollowing:
                                         "tx": float(grad[0]), "ty": float(grad[1]),
                                         "overtake": float(-1 if self.overtaken is None
                                                           else self.overtaken),
+                                        "free_rate": theta_free, "free_ux": float(u_free[0]),
+                                        "free_uy": float(u_free[1]),
                                         **{f"yield_{j}": 1.0 for j in over_me}})
         self.gamma += theta * obs.dt
         return out
