@@ -125,3 +125,35 @@ def test_stale_cpf_neighbour_gets_a_one_sided_row_with_its_reach():
     # 0.48 m outside D_s + reach, closing in at sqrt(2) m/s: the row n.u >= sqrt(2) - beta1 *
     # 0.48 makes the vehicle back away at >= 0.45 m/s; fresh and mutual, it need not move
     assert u_fresh[0] > -1e-6 and u_stale[0] < -0.45
+
+
+def _road6_step(pose, neighbours: dict[int, np.ndarray]):
+    """One clf_cbf step of road_3way_6's vehicle 1 at `pose`, its neighbours fresh at t = 0.1."""
+    scen = sc.load(SCENARIOS / "road_3way_6.toml")
+    ctrl = make_controller(scen["vehicles"][0], scen, "vehicles[0]")
+    nbs = {v["id"]: Neighbour(v["id"], 0.1, 0.1, 0.0, 0.0,
+                              np.asarray(neighbours.get(v["id"], v["start"]), float),
+                              np.zeros(2)) for v in scen["vehicles"][1:]}
+    obs = Observation(t=0.1, dt=0.02, tick=5, pose=np.asarray(pose, float), vel=np.zeros(2),
+                      neighbours=nbs, target=None, new_target=False, obstacles={},
+                      new_obstacles=False)
+    return ctrl, ctrl.step(obs)
+
+
+def test_a_vehicle_squeezed_between_two_neighbours_relaxes_them_and_keeps_every_lane():
+    # vehicles 2 and 3 overlap vehicle 1 from ahead and behind, near the south-west kerb: no
+    # command keeps both pair rows, so the fallback QP keeps the lane rows hard and relaxes them
+    from shoal.control.cbf import lane_rows
+    pose = np.array([-35.0, -3.5, 0.0])
+    ctrl, out = _road6_step(pose, {2: pose + [1.0, 0.0, 0.0], 3: pose - [1.0, 0.0, 0.0]})
+    assert out.qp.status == "fallback" and out.values["fallback_mode"] == 1  # hard_rows
+    rows = lane_rows(pose, ctrl.axes, ctrl.lanes, ctrl.beta_lane, 0.0, ctrl.lane_margin)
+    rho = max(abs(out.u[0]) / 6.0, abs(out.u[1]) / 3.0)
+    assert all(r.a @ out.u + r.b - r.g * rho >= -1e-6 for r in rows)  # every lane row kept
+
+
+def test_a_vehicle_already_over_a_lane_stops_instead_of_softening_the_lane_row():
+    _, out = _road6_step([-35.0, -4.2, 0.0], {})  # its ellipse crosses the kerb at y = -5
+    assert out.values["barrier_min_lane"] < 0
+    assert out.qp.status == "fallback" and out.values["fallback_mode"] == 2  # stop
+    assert np.allclose(out.u, 0.0)  # nothing moves relative to the lane
