@@ -5,6 +5,7 @@ Every vehicle and every target of the scenario is one system, component 1. A veh
 so that target 1 and vehicle 1 do not collide. Types: auv -> MAV_TYPE_SUBMARINE (12),
 vessel -> MAV_TYPE_SURFACE_BOAT (11), road -> MAV_TYPE_GROUND_ROVER (10); a target's `type`
 defaults to vessel.
+A system's home (HOME_POSITION) is its `start` in the scenario.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ class System:
     ident: int  # vehicle or target id in the fleet's key space
     mav_type: int
     model: str = "unicycle"
+    home: tuple[float, float] | None = None  # the scenario's start (x east, y north), m
 
     @property
     def name(self) -> str:
@@ -46,6 +48,12 @@ def _sysid(value: Any, key: str) -> int:
     return value
 
 
+def _home(start: Any) -> tuple[float, float] | None:
+    if isinstance(start, list | tuple) and len(start) >= 2:
+        return float(start[0]), float(start[1])
+    return None
+
+
 def systems_from_scenario(scenario: dict[str, Any]) -> list[System]:
     """One System per vehicle and target; raises ScenarioError on bad or duplicate sysids."""
     out: list[System] = []
@@ -53,13 +61,14 @@ def systems_from_scenario(scenario: dict[str, Any]) -> list[System]:
         vid = int(v.get("id", i + 1))
         out.append(System(_sysid(v.get("sysid", vid), f"vehicles[{i}].sysid"), "vehicle", vid,
                           mav_type_for(v.get("type", "auv"), f"vehicles[{i}].type"),
-                          v.get("model", "unicycle")))
+                          v.get("model", "unicycle"), _home(v.get("start"))))
     for i, t in enumerate(scenario.get("targets", [])):
         tid = int(t.get("id", i + 1))
         out.append(System(_sysid(t.get("sysid", TARGET_SYSID_OFFSET + tid),
                                  f"targets[{i}].sysid"),
                           "target", tid, mav_type_for(t.get("type", "vessel"),
-                                                      f"targets[{i}].type")))
+                                                      f"targets[{i}].type"),
+                          home=_home(t.get("start"))))
     seen: dict[int, System] = {}
     for s in out:
         if s.sysid in seen:

@@ -31,6 +31,8 @@ STALE_TARGET_S = 5.0  # targets report at <= 1 Hz
 BAD_QP = ("infeasible", "fail", "error", "max_iter", "nan")
 NAME_GAMMA = "gamma"
 NAME_PATH_ERROR = "path_err"  # NAMED_VALUE_FLOAT names are at most 10 characters
+UNKNOWN_U16 = 65535  # MAVLink's "unknown" for uint16 fields (eph, epv, cog)
+MOVING_MS = 0.05  # m/s: below this a course over ground is not meaningful (reported unknown)
 
 
 @dataclass
@@ -71,6 +73,8 @@ def update(track: Track, msg: Message, now: float) -> None:
         track.fallback = msg.fallback
         if msg.diag is not None:
             update(track, msg.diag, now)
+        if msg.path is not None:
+            update(track, msg.path, now)
 
 
 def system_status(system: System, track: Track, now: float, paused: bool) -> int:
@@ -104,29 +108,54 @@ def _clamp16(v: float) -> int:
     return max(-32768, min(32767, int(round(v))))
 
 
+def _motion(system: System, track: Track) -> tuple[float, float, float]:
+    """(east, north) ground velocity in m/s and the NED yaw rate in rad/s of a posed track."""
+    psi = track.pose[2]
+    if system.kind == "vehicle" and track.vel is not None:
+        ve, vn = velocity_en(system.model, psi, track.vel)
+        return ve, vn, (-track.vel[1] if system.model == "unicycle" else 0.0)
+    ve, vn = track.vel if track.vel is not None else (0.0, 0.0)
+    return ve, vn, track.yaw_rate
+
+
+def _course_cdeg(ve: float, vn: float) -> int:
+    """Course over ground in centidegrees from North, UINT16_MAX when not moving."""
+    if math.hypot(ve, vn) < MOVING_MS:
+        return UNKNOWN_U16
+    return int(round(math.degrees(math.atan2(ve, vn)) * 100.0)) % 36000
+
+
 def telemetry(system: System, track: Track, origin: Origin,
               errors: int = 0) -> list[mav.MAVLink_message]:
-    """GLOBAL_POSITION_INT, LOCAL_POSITION_NED, ATTITUDE, SYS_STATUS and NAMED_VALUE_FLOATs
-    of one system; empty before its first pose."""
+    """GLOBAL_POSITION_INT, LOCAL_POSITION_NED, ATTITUDE, GPS_RAW_INT, VFR_HUD, SYS_STATUS and
+    NAMED_VALUE_FLOATs of one system; empty before its first pose.
+
+    GPS_RAW_INT reports the simulated position as a 3D fix with unknown accuracy and satellite
+    count (UINT16_MAX, 255): the world's measurement noise is in the position already, not
+    modelled as a receiver. VFR_HUD gives the ground speed as both speeds (there is no water or
+    air current in the world's velocity) and no throttle (0)."""
     if track.pose is None:
         return []
     x, y, psi = track.pose
     ms = int(track.t * 1000.0) & 0xFFFFFFFF
-    if system.kind == "vehicle" and track.vel is not None:
-        ve, vn = velocity_en(system.model, psi, track.vel)
-        yaw_rate = -track.vel[1] if system.model == "unicycle" else 0.0
-    else:
-        ve, vn = track.vel if track.vel is not None else (0.0, 0.0)
-        yaw_rate = track.yaw_rate
+    ve, vn, yaw_rate = _motion(system, track)
+    speed = math.hypot(ve, vn)
     lat, lon = geodetic_from_local(x, y, origin)
+    lat_e7, lon_e7 = int(round(lat * 1e7)), int(round(lon * 1e7))
     north, east = ned_from_local(x, y)
     alt_mm = int(round(origin.alt * 1000.0))
     out: list[mav.MAVLink_message] = [
         mav.MAVLink_global_position_int_message(
-            ms, int(round(lat * 1e7)), int(round(lon * 1e7)), alt_mm, 0,
+            ms, lat_e7, lon_e7, alt_mm, 0,
             _clamp16(vn * 100.0), _clamp16(ve * 100.0), 0, heading_cdeg(psi)),
         mav.MAVLink_local_position_ned_message(ms, north, east, 0.0, vn, ve, 0.0),
         mav.MAVLink_attitude_message(ms, 0.0, 0.0, yaw_ned(psi), 0.0, 0.0, yaw_rate),
+        mav.MAVLink_gps_raw_int_message(
+            int(track.t * 1e6), mav.GPS_FIX_TYPE_3D_FIX, lat_e7, lon_e7, alt_mm, UNKNOWN_U16,
+            UNKNOWN_U16, min(int(round(speed * 100.0)), UNKNOWN_U16 - 1),
+            _course_cdeg(ve, vn), 255),
+        mav.MAVLink_vfr_hud_message(speed, speed, heading_cdeg(psi) // 100, 0, origin.alt,
+                                    0.0),
         mav.MAVLink_sys_status_message(0, 0, 0, 0, 65535, -1, -1, 0, min(errors, 65535),
                                        0, 0, 0, 0),
     ]
@@ -136,3 +165,38 @@ def telemetry(system: System, track: Track, origin: Origin,
         out.append(mav.MAVLink_named_value_float_message(ms, NAME_PATH_ERROR.encode(),
                                                          track.path_error))
     return out
+
+
+def home_position(system: System, origin: Origin) -> mav.MAVLink_message | None:
+    """HOME_POSITION: the system's start in the scenario (None without one)."""
+    if system.home is None:
+        return None
+    x, y = system.home
+    lat, lon = geodetic_from_local(x, y, origin)
+    north, east = ned_from_local(x, y)
+    return mav.MAVLink_home_position_message(
+        int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(origin.alt * 1000.0)),
+        north, east, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0)
+
+
+def ais_vessel(system: System, track: Track, origin: Origin,
+               now: float) -> mav.MAVLink_message | None:
+    """AIS_VESSEL of a target shown as traffic (None before its first report): MMSI is the
+    target's MAVLink system id, name TARGET <id>, under way; course, speed and turn rate from
+    successive reports; tslc: wall s since its latest report; no dimensions or call sign."""
+    if track.pose is None:
+        return None
+    x, y, psi = track.pose
+    ve, vn, yaw_rate = _motion(system, track)
+    lat, lon = geodetic_from_local(x, y, origin)
+    cog = _course_cdeg(ve, vn)
+    flags = mav.AIS_FLAGS_VALID_VELOCITY | mav.AIS_FLAGS_VALID_TURN_RATE | mav.AIS_FLAGS_VALID_NAME
+    if cog != UNKNOWN_U16:
+        flags |= mav.AIS_FLAGS_VALID_COG
+    turn = max(-127, min(127, int(round(math.degrees(yaw_rate) * 10.0))))  # ddeg/s
+    return mav.MAVLink_ais_vessel_message(
+        system.sysid, int(round(lat * 1e7)), int(round(lon * 1e7)),
+        0 if cog == UNKNOWN_U16 else cog, heading_cdeg(psi),
+        min(int(round(math.hypot(ve, vn) * 100.0)), UNKNOWN_U16 - 1), turn,
+        mav.AIS_NAV_STATUS_UNDER_WAY, 0, 0, 0, 0, 0, b"", f"TARGET {system.ident}".encode(),
+        min(int(max(now - track.wall, 0.0)), UNKNOWN_U16), flags)
