@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
+import struct
 import time
 
 import pytest
 
 import shoal.mavlink  # noqa: F401  (MAVLink 2 before pymavlink)
-from proto import Clock, FleetControl, Keys, VehicleState, decode, encode
+from proto import Clock, FleetControl, Keys, TickRecord, VehicleState, decode, encode
 from shoal.mavlink.bridge import MavlinkBridge
 from shoal.mavlink.geo import DEFAULT_ORIGIN, local_from_geodetic
 from shoal.mavlink.systems import systems_from_scenario
@@ -16,7 +18,11 @@ from shoal.transport import MemoryBus, free_port
 from pymavlink import mavutil  # isort: skip
 
 mav = mavutil.mavlink
-SCENARIO = {"vehicles": [{"id": 1, "type": "auv"}, {"id": 2, "type": "vessel", "sysid": 20}]}
+SCENARIO = {"controller": {"name": "pf", "v_d": 1.0, "kp": [0.5, 0.25]},
+            "vehicles": [{"id": 1, "type": "auv", "start": [12.0, -3.0, 0.0],
+                          "path": {"kind": "circle", "center": [0.0, 0.0], "radius": 10.0}},
+                         {"id": 2, "type": "vessel", "sysid": 20, "controller": "fosm-do",
+                          "params": {"v_d": 2.0}}]}
 
 
 @pytest.fixture
@@ -26,7 +32,7 @@ def rig():
                                      source_component=190)
     bus = MemoryBus()
     bridge = MavlinkBridge(bus, "r1", systems_from_scenario(SCENARIO),
-                           f"udpout:127.0.0.1:{port}", DEFAULT_ORIGIN)
+                           f"udpout:127.0.0.1:{port}", DEFAULT_ORIGIN, scenario=SCENARIO)
     bridge.start()
     yield bus, bridge, gcs
     bridge.close()
@@ -47,9 +53,11 @@ def recv_until(gcs, pred, timeout=3.0, between=None):
 def test_each_vehicle_is_its_own_system_with_position(rig):
     bus, bridge, gcs = rig
     keys = Keys("r1")
-    bus.publish(keys.clock, encode(Clock(tick=3, t=0.3, dt=0.1, states=[
+    clock = encode(Clock(tick=3, t=0.3, dt=0.1, states=[
         VehicleState(id=1, tick=3, t=0.3, pose=[10.0, 20.0, 0.0], vel=[1.0, 0.0]),
-        VehicleState(id=2, tick=3, t=0.3, pose=[-30.0, 5.0, 1.0], vel=[0.0, 0.0])])))
+        VehicleState(id=2, tick=3, t=0.3, pose=[-30.0, 5.0, 1.0], vel=[0.0, 0.0])]))
+    bus.publish(keys.record, encode(TickRecord(tick=3, t=0.3, keys=[keys.clock],
+                                               payloads=[clock])))
     bridge.send_heartbeats()
     bridge.send_telemetry()
     beats, pos = {}, {}
@@ -84,3 +92,114 @@ def test_pause_continue_publishes_fleet_control_and_acks(rig):
     ack = recv_until(gcs, lambda m: m.get_type() == "COMMAND_ACK", between=bridge.poll)
     assert (ack.get_srcSystem(), ack.result) == (1, mav.MAV_RESULT_UNSUPPORTED)
     assert len([k for k, _ in bus.published if k == Keys("r1").control]) == 2
+
+
+def test_parameters_mission_and_ftp_are_answered_by_the_addressed_system(rig):
+    bus, bridge, gcs = rig
+    bridge.send_heartbeats()
+    recv_until(gcs, lambda m: m.get_type() == "HEARTBEAT")
+    gcs.mav.param_request_list_send(20, 1)
+    params = {}
+    while len(params) < 5:
+        msg = recv_until(gcs, lambda m: m.get_type() == "PARAM_VALUE", between=bridge.poll)
+        assert msg.get_srcSystem() == 20
+        params[msg.param_id] = (msg.param_value, msg.param_index, msg.param_count)
+    # the controller's defaults with the vehicle's own params over them, grouped by its name
+    assert params == {"SYSID_THISMAV": (20.0, 0, 5), "SHOAL_ID": (2.0, 1, 5),
+                      "FOSMDO_KP_1": (0.5, 2, 5), "FOSMDO_KP_2": (0.25, 3, 5),
+                      "FOSMDO_V_D": (2.0, 4, 5)}
+    gcs.mav.param_request_read_send(1, 1, b"PF_KP_2", -1)
+    msg = recv_until(gcs, lambda m: m.get_type() == "PARAM_VALUE", between=bridge.poll)
+    assert (msg.get_srcSystem(), msg.param_id, msg.param_value) == (1, "PF_KP_2", 0.25)
+    gcs.mav.param_set_send(1, 1, b"PF_V_D", 9.0, mav.MAV_PARAM_TYPE_REAL32)
+    msg = recv_until(gcs, lambda m: m.get_type() == "PARAM_VALUE", between=bridge.poll)
+    assert (msg.param_id, msg.param_value) == ("PF_V_D", 1.0)  # read-only: the value stays
+
+    gcs.mav.mission_request_list_send(1, 1)
+    count = recv_until(gcs, lambda m: m.get_type() == "MISSION_COUNT", between=bridge.poll)
+    assert (count.get_srcSystem(), count.count) == (1, 24)
+    radii = []
+    for seq in range(count.count):
+        gcs.mav.mission_request_int_send(1, 1, seq)
+        item = recv_until(gcs, lambda m: m.get_type() == "MISSION_ITEM_INT", between=bridge.poll)
+        assert (item.seq, item.command, item.frame) == (
+            seq, mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_FRAME_GLOBAL_INT)
+        x, y = local_from_geodetic(item.x / 1e7, item.y / 1e7, DEFAULT_ORIGIN)
+        radii.append(math.hypot(x, y))
+    assert radii == pytest.approx([10.0] * 24, abs=0.02)  # on the circle, to degE7
+    gcs.mav.mission_request_list_send(20, 1)  # vehicle 2 has no path
+    count = recv_until(gcs, lambda m: m.get_type() == "MISSION_COUNT", between=bridge.poll)
+    assert (count.get_srcSystem(), count.count) == (20, 0)
+
+    # FTP open of a parameter file: refused at once (NAK FileNotFound), echoing the session
+    request = struct.pack("<HBBBBBBI", 7, 3, 4, 4, 0, 0, 0, 0) + b"@PARAM/param.pck"
+    gcs.mav.file_transfer_protocol_send(0, 1, 1, list(request.ljust(251, b"\0")))
+    reply = recv_until(gcs, lambda m: m.get_type() == "FILE_TRANSFER_PROTOCOL",
+                       between=bridge.poll)
+    seq, session, opcode, size, req_opcode = struct.unpack_from("<HBBBB", bytes(reply.payload))
+    assert (seq, session, opcode, size, req_opcode, reply.payload[12]) == (8, 3, 129, 1, 4, 10)
+
+
+def test_home_position_gps_and_hud(rig):
+    bus, bridge, gcs = rig
+    keys = Keys("r1")
+    clock = encode(Clock(tick=1, t=0.1, dt=0.1, states=[
+        VehicleState(id=1, tick=1, t=0.1, pose=[10.0, 20.0, 0.0], vel=[2.0, 0.0])]))
+    bus.publish(keys.record, encode(TickRecord(tick=1, t=0.1, keys=[keys.clock],
+                                               payloads=[clock])))
+    bridge.send_heartbeats()
+    bridge.send_telemetry()
+    got = {}
+    while len(got) < 3:
+        msg = recv_until(gcs, lambda m: m.get_srcSystem() == 1 and m.get_type() in (
+            "HOME_POSITION", "GPS_RAW_INT", "VFR_HUD"))
+        got[msg.get_type()] = msg
+    home = got["HOME_POSITION"]
+    assert local_from_geodetic(home.latitude / 1e7, home.longitude / 1e7, DEFAULT_ORIGIN) == \
+        pytest.approx((12.0, -3.0), abs=0.02)  # the scenario's start
+    gps = got["GPS_RAW_INT"]
+    assert local_from_geodetic(gps.lat / 1e7, gps.lon / 1e7, DEFAULT_ORIGIN) == \
+        pytest.approx((10.0, 20.0), abs=0.02)
+    assert (gps.fix_type, gps.vel, gps.cog) == (mav.GPS_FIX_TYPE_3D_FIX, 200, 9000)  # east
+    assert (got["VFR_HUD"].groundspeed, got["VFR_HUD"].heading) == (2.0, 90)
+
+
+def test_targets_as_traffic_are_ais_vessels_not_systems():
+    from proto import TargetState
+
+    port = free_port()
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+    scenario = {**SCENARIO, "targets": [{"id": 1, "start": [0.0, 0.0, 0.0]}]}
+    bus = MemoryBus()
+    bridge = MavlinkBridge(bus, "r1", systems_from_scenario(scenario),
+                           f"udpout:127.0.0.1:{port}", DEFAULT_ORIGIN, scenario=scenario,
+                           targets_as_traffic=True)
+    try:
+        bridge.start()
+        keys = Keys("r1")
+        for t, x in ((0.0, 100.0), (1.0, 101.0)):  # 1 m/s east, heading east
+            clock = encode(Clock(tick=int(t * 10), t=t, dt=0.1, targets=[
+                TargetState(id=1, t=t, pose=[x, 50.0, 0.0])]))
+            bus.publish(keys.record, encode(TickRecord(tick=int(t * 10), t=t, keys=[keys.clock],
+                                                       payloads=[clock])))
+        bridge.send_heartbeats()
+        ais = recv_until(gcs, lambda m: m.get_type() == "AIS_VESSEL")
+        assert [s.sysid for s in bridge.systems] == [1, 20]  # the target is no system
+        assert (ais.get_srcSystem(), ais.MMSI, ais.name) == (1, 101, "TARGET 1")
+        assert local_from_geodetic(ais.lat / 1e7, ais.lon / 1e7, DEFAULT_ORIGIN) == \
+            pytest.approx((101.0, 50.0), abs=0.02)
+        assert (ais.COG, ais.heading, ais.velocity) == (9000, 9000, 100)
+    finally:
+        bridge.close()
+        gcs.close()
+
+
+def test_bridge_mavlink_attach_errors_are_one_line(tmp_path, capsys):
+    from shoal.cli import main
+
+    assert main(["bridge", "mavlink", "--run-dir", str(tmp_path)]) == 1
+    assert capsys.readouterr().err.strip() == (
+        f"shoal bridge: {tmp_path / 'run.json'}: no such file (is a fleet running in "
+        f"{tmp_path}? `shoal run` writes it once the fleet listens)")
+    assert main(["bridge", "mavlink"]) == 1
+    assert "give --run-dir RUN_DIR" in capsys.readouterr().err

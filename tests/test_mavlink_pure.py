@@ -129,3 +129,16 @@ def test_pause_continue_and_other_commands():
     assert command_result(mav.MAV_CMD_DO_PAUSE_CONTINUE, 7)[1] is None
     assert command_result(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == (mav.MAV_RESULT_UNSUPPORTED,
                                                                    None)
+
+
+def test_parameters_are_the_ids_and_the_controllers_numbers_within_16_characters():
+    from shoal.mavlink.params import parameters
+
+    scenario = {"controller": {"name": "safety_filter", "v_d": 1.5, "alpha": [1, 2],
+                               "a_rather_long_key": 3.0, "mode": "text", "on": True},
+                "vehicles": [{"id": 4, "params": {"v_d": 0.5}}], "targets": [{"id": 1}]}
+    vehicle, target = systems_from_scenario(scenario)
+    assert parameters(vehicle, scenario) == [
+        ("SYSID_THISMAV", 4.0), ("SHOAL_ID", 4.0), ("SAFETYFI_ALPHA_1", 1.0),
+        ("SAFETYFI_ALPHA_2", 2.0), ("SAFETYFI_ON", 1.0), ("SAFETYFI_V_D", 0.5)]
+    assert parameters(target, scenario) == [("SYSID_THISMAV", 101.0), ("SHOAL_ID", 1.0)]

@@ -15,6 +15,7 @@ from shoal.errors import ShoalError
 from shoal.transport import add_zenoh_arguments, options_from_args
 
 DEFAULT_RATE = 5.0
+DEFAULT_MAVLINK_OUT = "udpout:127.0.0.1:14550"  # where QGroundControl and MAVProxy listen
 DEFAULT_FOXGLOVE_PORT = 8765
 
 
@@ -42,19 +43,29 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("bridge", help="bridge a run to a ground station or Foxglove",
                                    description=__doc__)
     kinds = parser.add_subparsers(dest="bridge_kind", metavar="KIND", required=True)
-    p = kinds.add_parser("mavlink", help="MAVLink telemetry and pause/resume commands",
-                         description="Every vehicle and target as its own MAVLink system "
-                                     "(HEARTBEAT 1 Hz, positions, attitude at --rate).")
-    p.add_argument("--out", required=True, metavar="URL",
-                   help="pymavlink connection string, e.g. udpout:127.0.0.1:14550")
+    p = kinds.add_parser(
+        "mavlink", help="MAVLink telemetry, parameters, missions and pause/resume",
+        description="Every vehicle and target of a running fleet as its own MAVLink system: "
+                    "HEARTBEAT and HOME_POSITION at 1 Hz; positions, attitude, GPS_RAW_INT and "
+                    "VFR_HUD at --rate; read-only parameters, the vehicle's path as its mission; "
+                    "pause/resume with MAV_CMD_DO_PAUSE_CONTINUE. Attach with --run-dir RUN_DIR "
+                    "(reads RUN_DIR/run.json).")
+    p.add_argument("--run-dir", default=None, type=Path,
+                   help="directory of the running fleet (shoal run --out, or the path it "
+                        "printed)")
+    p.add_argument("--out", default=DEFAULT_MAVLINK_OUT, metavar="URL",
+                   help="pymavlink connection string of the ground station "
+                        f"(default {DEFAULT_MAVLINK_OUT})")
     p.add_argument("--rate", type=float, default=DEFAULT_RATE,
                    help=f"telemetry rate per system, Hz (default {DEFAULT_RATE:g})")
     p.add_argument("--origin", default=None, metavar="LAT,LON[,ALT]",
                    help="geodetic origin of the local frame (default: the scenario's "
                         "world.origin)")
-    p.add_argument("--run", required=True, help="run id")
-    p.add_argument("--scenario", required=True, help="resolved scenario file")
-    p.add_argument("--run-dir", default=None, help="run directory (unused by the bridge)")
+    p.add_argument("--targets-as-traffic", action="store_true",
+                   help="send the targets as AIS_VESSEL traffic (from the first vehicle) "
+                        "instead of as MAVLink systems")
+    p.add_argument("--run", default=None, help="run id (instead of --run-dir's run.json)")
+    p.add_argument("--scenario", default=None, help="resolved scenario file (with --run)")
     add_zenoh_arguments(p)
     p.set_defaults(func=_exiting(run_mavlink))
 
@@ -79,6 +90,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     f.set_defaults(func=_exiting(run_foxglove))
 
 
+def _mavlink_endpoint(args: argparse.Namespace) -> tuple[str, str, object]:
+    """(run id, scenario file, Zenoh options) from --run/--scenario (the launcher's way) or
+    from --run-dir's run.json (attaching to a running fleet)."""
+    from shoal.attach import attach
+
+    if args.run is not None:
+        if args.scenario is None:
+            raise ShoalError("--run needs --scenario")
+        return args.run, args.scenario, options_from_args(args)
+    if args.run_dir is not None:
+        found = attach(args.run_dir, "bridge")
+        return found.run_id, found.scenario, found.options
+    raise ShoalError("give --run-dir RUN_DIR of a running fleet (or --run and --scenario)")
+
+
 def run_mavlink(args: argparse.Namespace) -> int:
     from shoal import scenario as scenario_mod
     from shoal.mavlink.bridge import MavlinkBridge
@@ -88,21 +114,25 @@ def run_mavlink(args: argparse.Namespace) -> int:
 
     if not args.rate > 0:
         raise ShoalError(f"--rate {args.rate:g}: must be positive")
-    scenario = scenario_mod.load(args.scenario, features=False)
+    run_id, scenario_file, opts = _mavlink_endpoint(args)
+    scenario = scenario_mod.load(scenario_file, features=False)
     origin = origin_of(scenario, args.origin)
     systems = systems_from_scenario(scenario)
     try:
-        bridge_bus = ZenohBus(options_from_args(args), block=lambda key: key.endswith("/control"))
+        bridge_bus = ZenohBus(opts, block=lambda key: key.endswith("/control"))
     except Exception as exc:  # zenoh raises its own ZError on bad endpoints
         raise ShoalError(f"cannot open the Zenoh session: {exc}") from None
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     try:
-        bridge = MavlinkBridge(bridge_bus, args.run, systems, args.out, origin, args.rate)
+        bridge = MavlinkBridge(bridge_bus, run_id, systems, args.out, origin, args.rate,
+                               scenario=scenario, targets_as_traffic=args.targets_as_traffic)
     except OSError as exc:
         bridge_bus.close()
         raise ShoalError(f"--out {args.out}: {exc}") from None
+    print(f"shoal bridge mavlink: run {run_id}, {len(bridge.systems)} systems to {args.out}",
+          flush=True)
     try:
         bridge.start()
         bridge.run(stop)

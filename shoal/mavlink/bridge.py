@@ -1,10 +1,17 @@
 """The bridge process logic: fleet messages in (Zenoh), MAVLink out (one socket per system).
 
-Subscription callbacks only decode and fold messages into per-system `Track`s; a wall-time
-loop sends HEARTBEAT at 1 Hz and telemetry at `rate` Hz per system, and polls every socket for
-what the ground station sends back (never blocking). The bridge only reads fleet traffic and
-publishes FleetControl on a ground-station command, so a dead or slow bridge never holds the
-fleet.
+The bridge subscribes to the world's TickRecord (each tick's Clock with every vehicle's state
+and the target reports, and the Commands the world received, with their diagnostics and
+PathInfo), the fleet control key and the agents' liveliness: one message per tick, not every
+vehicle's keys (docs/protocol.md). Subscription callbacks only hand over to the inbox; a
+wall-time loop folds the inbox into per-system `Track`s, sends HEARTBEAT and HOME_POSITION at
+1 Hz and telemetry at `rate` Hz per system, and polls every socket for what the ground station
+sends back (never blocking): commands (pause/resume), parameter, mission and FTP requests, each
+answered from the addressed system's socket. The bridge only reads fleet traffic and publishes
+FleetControl on a ground-station command, so a dead or slow bridge never holds the fleet.
+
+With `targets_as_traffic` the targets are not MAVLink systems: the first vehicle's socket sends
+each target as AIS_VESSEL at 1 Hz (a vehicle's traffic receiver, as a ground station shows it).
 """
 
 from __future__ import annotations
@@ -18,12 +25,23 @@ from typing import Any
 
 from pymavlink import mavutil
 
-from proto import Clock, DecodeError, Event, FleetControl, Keys, decode, encode
+from proto import Clock, DecodeError, Event, FleetControl, Keys, TickRecord, decode, encode
 from proto.keys import vehicle_id_of
 from shoal.mavlink.commands import command_ack, command_result
+from shoal.mavlink.ftp import ftp_reply
 from shoal.mavlink.geo import Origin
+from shoal.mavlink.mission import answer_mission, waypoints
+from shoal.mavlink.params import answer_param, parameters
 from shoal.mavlink.systems import COMPONENT, System
-from shoal.mavlink.telemetry import Track, heartbeat, system_status, telemetry, update
+from shoal.mavlink.telemetry import (
+    Track,
+    ais_vessel,
+    heartbeat,
+    home_position,
+    system_status,
+    telemetry,
+    update,
+)
 from shoal.transport import Bus
 
 log = logging.getLogger(__name__)
@@ -33,6 +51,12 @@ HEARTBEAT_S = 1.0
 POLL_S = 0.02  # wall s between polls of the ground-station sockets
 MAX_READ = 64  # messages read per socket per poll
 DUPLICATE_S = 1.0  # a ground station on a UDP server link sends each message to every socket
+# the newest TickRecords folded when the bridge fell behind (a track keeps only the latest
+# sample; 2 s of sim time at the default 10 Hz control rate)
+MAX_BEHIND = 20
+PARAM_KINDS = ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET")
+MISSION_KINDS = ("MISSION_REQUEST_LIST", "MISSION_REQUEST_INT", "MISSION_REQUEST",
+                 "MISSION_COUNT", "MISSION_CLEAR_ALL")
 
 
 class MavlinkBridge:
@@ -40,48 +64,63 @@ class MavlinkBridge:
 
     def __init__(self, bus: Bus, run: str, systems: list[System], out_url: str,
                  origin: Origin, rate: float = 5.0,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 scenario: dict[str, Any] | None = None,
+                 targets_as_traffic: bool = False) -> None:
         if not rate > 0:
             raise ValueError("rate must be positive")
-        self.bus, self.keys, self.systems = bus, Keys(run), systems
+        scenario = scenario if scenario is not None else {}
+        self.bus, self.keys = bus, Keys(run)
         self.origin, self.period, self.clock = origin, 1.0 / rate, clock
         self.tracks: dict[int, Track] = {s.sysid: Track() for s in systems}
         self.errors: dict[int, int] = {s.sysid: 0 for s in systems}
         self._vehicle = {s.ident: s.sysid for s in systems if s.kind == "vehicle"}
         self._target = {s.ident: s.sysid for s in systems if s.kind == "target"}
-        self._ours = {s.sysid for s in systems}
+        vehicles = [s for s in systems if s.kind == "vehicle"]
+        # the MAVLink systems; with targets_as_traffic the targets go out as AIS_VESSEL
+        self.traffic = [s for s in systems if s.kind == "target"] \
+            if targets_as_traffic and vehicles else []
+        self.systems = [s for s in systems if s not in self.traffic]
+        self._ours = {s.sysid for s in self.systems}
+        self.params = {s.sysid: parameters(s, scenario) for s in self.systems}
+        self.missions = {s.sysid: waypoints(s, scenario, origin) for s in self.systems}
+        self.skipped = 0  # TickRecords left out when the bridge fell behind
         self.paused = False
         self.stopped = threading.Event()
         self.commands_handled = 0
+        self.requests_handled = 0  # parameter, mission and FTP requests answered
         self._recent: dict[tuple, float] = {}  # command identity -> wall time first seen
         self._inbox: queue.SimpleQueue = queue.SimpleQueue()  # from the Zenoh callbacks
         self.conns: dict[int, Any] = {
             s.sysid: mavutil.mavlink_connection(out_url, source_system=s.sysid,
                                                 source_component=COMPONENT)
-            for s in systems}
+            for s in self.systems}
 
     # -- fleet side: the Zenoh callbacks hand over, `drain` folds on the main loop --------
     def start(self) -> None:
-        root = self.keys.root
-
         def handing_over(handler: Callable[[str, Any], None]) -> Callable[[str, Any], None]:
             return lambda key, value: self._inbox.put((handler, key, value))
 
-        for kind in ("path", "cmd"):
-            self.bus.subscribe(f"{root}/vehicle/*/{kind}", handing_over(self._on_vehicle))
-        self.bus.subscribe(self.keys.clock, handing_over(self._on_clock))
+        self.bus.subscribe(self.keys.record, handing_over(self._on_record))
         self.bus.subscribe(self.keys.control, handing_over(self._on_control))
         self.bus.watch_alive(self.keys.alive("agent", "*"), handing_over(self._on_alive))
         self.bus.token(self.keys.alive("bridge", "mavlink"))
 
     def drain(self) -> None:
-        """Fold everything the fleet sent since the last call into the tracks."""
+        """Fold everything the fleet sent since the last call into the tracks; of the
+        TickRecords only the newest MAX_BEHIND (the others are counted in `skipped`)."""
+        items = []
         while True:
             try:
-                handler, key, value = self._inbox.get_nowait()
+                items.append(self._inbox.get_nowait())
             except queue.Empty:
-                return
-            handler(key, value)
+                break
+        records = [i for i, (handler, _, _) in enumerate(items) if handler == self._on_record]
+        skip = set(records[:-MAX_BEHIND])
+        self.skipped += len(skip)
+        for i, (handler, key, value) in enumerate(items):
+            if i not in skip:
+                handler(key, value)
 
     def _fold(self, sysid: int | None, payload: bytes) -> None:
         if sysid is None:
@@ -96,12 +135,25 @@ class MavlinkBridge:
     def _on_vehicle(self, key: str, payload: bytes) -> None:
         self._fold(self._vehicle.get(vehicle_id_of(key) or -1), payload)
 
+    def _on_record(self, key: str, payload: bytes) -> None:
+        """The world's tick: its Clock and the Commands it received."""
+        try:
+            record = decode(payload, TickRecord)
+        except DecodeError:
+            return
+        for item_key, item in zip(record.keys, record.payloads, strict=False):
+            if item_key == self.keys.clock:
+                self._on_clock(item_key, item)
+            elif item_key.endswith("/cmd"):
+                self._on_vehicle(item_key, item)
+
     def _on_clock(self, key: str, payload: bytes) -> None:
-        """The world's tick: every vehicle's state and the target reports."""
+        """Every vehicle's state and the target reports; a paused Clock pauses."""
         try:
             msg = decode(payload, Clock)
         except DecodeError:
             return
+        self.paused = msg.paused
         now = self.clock()
         for state in msg.states:
             sysid = self._vehicle.get(state.id)
@@ -137,8 +189,15 @@ class MavlinkBridge:
         beats = [(s.sysid, heartbeat(s, system_status(s, self.tracks[s.sysid], now,
                                                       self.paused)))
                  for s in self.systems]
-        for sysid, msg in beats:
+        homes = [(s.sysid, home_position(s, self.origin)) for s in self.systems]
+        for sysid, msg in beats + [(sysid, m) for sysid, m in homes if m is not None]:
             self._send(sysid, msg)
+        if self.traffic:
+            sender = next(s.sysid for s in self.systems if s.kind == "vehicle")
+            for target in self.traffic:
+                ais = ais_vessel(target, self.tracks[target.sysid], self.origin, now)
+                if ais is not None:
+                    self._send(sender, ais)
 
     def send_telemetry(self) -> None:
         self.drain()
@@ -173,13 +232,36 @@ class MavlinkBridge:
         if msg.get_srcSystem() in self._ours:
             return  # our own traffic, echoed by a router
         kind = msg.get_type()
-        if kind not in ("COMMAND_LONG", "COMMAND_INT"):
-            return  # heartbeats, parameter and FTP requests...: tolerated, ignored
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            handle = self._command
+        elif kind in PARAM_KINDS:
+            handle = self._answer(lambda sysid, m: answer_param(self.params[sysid], m))
+        elif kind in MISSION_KINDS:
+            handle = self._answer(lambda sysid, m: answer_mission(self.missions[sysid],
+                                                                  self.origin.alt, m))
+        elif kind == "FILE_TRANSFER_PROTOCOL":
+            handle = self._answer(lambda sysid, m: [r] if (r := ftp_reply(m)) else [])
+        else:
+            return  # heartbeats, acknowledgements...: tolerated, ignored
         target = msg.target_system
         if target != 0 and target not in self._ours:
             return  # for another vehicle on the same link
         if self._duplicate(msg):
             return
+        handle(msg)
+
+    def _answer(self, replies: Callable[[int, Any], list[Any]]) -> Callable[[Any], None]:
+        """A handler that answers from the addressed system (every system on a broadcast)."""
+        def handle(msg: Any) -> None:
+            targets = [msg.target_system] if msg.target_system != 0 else sorted(self._ours)
+            for sysid in targets:
+                for reply in replies(sysid, msg):
+                    self._send(sysid, reply)
+            self.requests_handled += 1
+        return handle
+
+    def _command(self, msg: Any) -> None:
+        target = msg.target_system
         result, action = command_result(msg.command, msg.param1)
         if action is not None:
             self.paused = action == "pause"
