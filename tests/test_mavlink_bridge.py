@@ -203,3 +203,24 @@ def test_bridge_mavlink_attach_errors_are_one_line(tmp_path, capsys):
         f"{tmp_path}? `shoal run` writes it once the fleet listens)")
     assert main(["bridge", "mavlink"]) == 1
     assert "give --run-dir RUN_DIR" in capsys.readouterr().err
+
+
+def test_requested_home_and_autopilot_version_follow_the_ack(rig):
+    bus, bridge, gcs = rig
+    bridge.send_heartbeats()
+    recv_until(gcs, lambda m: m.get_type() == "HEARTBEAT")
+    gcs.mav.command_long_send(1, 1, mav.MAV_CMD_REQUEST_MESSAGE, 0,
+                              mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+    ack = recv_until(gcs, lambda m: m.get_type() == "COMMAND_ACK", between=bridge.poll)
+    assert (ack.get_srcSystem(), ack.result) == (1, mav.MAV_RESULT_ACCEPTED)
+    version = recv_until(gcs, lambda m: m.get_type() == "AUTOPILOT_VERSION", between=bridge.poll)
+    assert version.capabilities & mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    assert not version.capabilities & mav.MAV_PROTOCOL_CAPABILITY_FTP  # a GCS need not try FTP
+    gcs.mav.command_long_send(1, 1, mav.MAV_CMD_GET_HOME_POSITION, 0, 0, 0, 0, 0, 0, 0, 0)
+    home = recv_until(gcs, lambda m: m.get_type() == "HOME_POSITION", between=bridge.poll)
+    assert local_from_geodetic(home.latitude / 1e7, home.longitude / 1e7, DEFAULT_ORIGIN) == \
+        pytest.approx((12.0, -3.0), abs=0.02)
+    gcs.mav.command_long_send(1, 1, mav.MAV_CMD_REQUEST_MESSAGE, 0,
+                              mav.MAVLINK_MSG_ID_BATTERY_STATUS, 0, 0, 0, 0, 0, 0)
+    ack = recv_until(gcs, lambda m: m.get_type() == "COMMAND_ACK", between=bridge.poll)
+    assert ack.result == mav.MAV_RESULT_UNSUPPORTED

@@ -27,7 +27,8 @@ from pymavlink import mavutil
 
 from proto import Clock, DecodeError, Event, FleetControl, Keys, TickRecord, decode, encode
 from proto.keys import vehicle_id_of
-from shoal.mavlink.commands import command_ack, command_result
+from shoal import __version__
+from shoal.mavlink.commands import command_ack, command_result, requested_message
 from shoal.mavlink.ftp import ftp_reply
 from shoal.mavlink.geo import Origin
 from shoal.mavlink.mission import answer_mission, waypoints
@@ -36,6 +37,7 @@ from shoal.mavlink.systems import COMPONENT, System
 from shoal.mavlink.telemetry import (
     Track,
     ais_vessel,
+    autopilot_version,
     heartbeat,
     home_position,
     system_status,
@@ -275,6 +277,14 @@ class MavlinkBridge:
         sysid = target if target != 0 else self.systems[0].sysid
         self._send(sysid, command_ack(msg.command, result, msg.get_srcSystem(),
                                       msg.get_srcComponent()))
+        wanted = requested_message(msg.command, msg.param1)
+        system = next(s for s in self.systems if s.sysid == sysid)
+        if wanted == mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            self._send(sysid, autopilot_version(__version__))
+        elif wanted == mav.MAVLINK_MSG_ID_HOME_POSITION:
+            home = home_position(system, self.origin)
+            if home is not None:
+                self._send(sysid, home)
 
     def _duplicate(self, msg: Any) -> bool:
         """The same command (sender, sequence number, content) seen on another socket."""

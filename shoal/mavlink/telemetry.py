@@ -200,3 +200,20 @@ def ais_vessel(system: System, track: Track, origin: Origin,
         min(int(round(math.hypot(ve, vn) * 100.0)), UNKNOWN_U16 - 1), turn,
         mav.AIS_NAV_STATUS_UNDER_WAY, 0, 0, 0, 0, 0, b"", f"TARGET {system.ident}".encode(),
         min(int(max(now - track.wall, 0.0)), UNKNOWN_U16), flags)
+
+
+# what the bridge implements (docs/operations.md): MISSION_INT and MISSION (float) items,
+# COMMAND_INT, REAL32 parameters, MAVLink 2; no FTP
+CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+                | mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
+
+
+def autopilot_version(version: str) -> mav.MAVLink_message:
+    """AUTOPILOT_VERSION: CAPABILITIES, and Shoal's version as the flight software version
+    (major << 24 | minor << 16 | patch << 8 | FIRMWARE_VERSION_TYPE_DEV); ids unknown (0)."""
+    parts = [int(p) if p.isdigit() else 0 for p in (version.split(".") + ["0", "0"])[:3]]
+    sw = (parts[0] & 0xFF) << 24 | (parts[1] & 0xFF) << 16 | (parts[2] & 0xFF) << 8 \
+        | mav.FIRMWARE_VERSION_TYPE_DEV
+    return mav.MAVLink_autopilot_version_message(CAPABILITIES, sw, 0, 0, 0, [0] * 8, [0] * 8,
+                                                 [0] * 8, 0, 0, 0)
