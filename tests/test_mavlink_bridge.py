@@ -224,3 +224,20 @@ def test_requested_home_and_autopilot_version_follow_the_ack(rig):
                               mav.MAVLINK_MSG_ID_BATTERY_STATUS, 0, 0, 0, 0, 0, 0)
     ack = recv_until(gcs, lambda m: m.get_type() == "COMMAND_ACK", between=bridge.poll)
     assert ack.result == mav.MAV_RESULT_UNSUPPORTED
+
+
+def test_a_bridge_behind_shows_the_newest_pose_and_counts_the_skipped_ticks(rig):
+    bus, bridge, gcs = rig
+    keys = Keys("r1")
+    for tick in range(30):  # 30 ticks arrive while the bridge's loop is busy elsewhere
+        t = tick / 10
+        clock = encode(Clock(tick=tick, t=t, dt=0.1, states=[
+            VehicleState(id=1, tick=tick, t=t, pose=[float(tick), 0.0, 0.0], vel=[1.0, 0.0])]))
+        bus.publish(keys.record, encode(TickRecord(tick=tick, t=t, keys=[keys.clock],
+                                                   payloads=[clock])))
+    bridge.send_telemetry()
+    pos = recv_until(gcs, lambda m: m.get_type() == "GLOBAL_POSITION_INT")
+    assert local_from_geodetic(pos.lat / 1e7, pos.lon / 1e7, DEFAULT_ORIGIN) == \
+        pytest.approx((29.0, 0.0), abs=0.02)
+    assert pos.time_boot_ms == 2900
+    assert bridge.skipped == 10  # all but the newest MAX_BEHIND = 20

@@ -90,7 +90,6 @@ class MavlinkBridge:
         self.paused = False
         self.stopped = threading.Event()
         self.commands_handled = 0
-        self.requests_handled = 0  # parameter, mission and FTP requests answered
         self._recent: dict[tuple, float] = {}  # command identity -> wall time first seen
         self._inbox: queue.SimpleQueue = queue.SimpleQueue()  # from the Zenoh callbacks
         self.conns: dict[int, Any] = {
@@ -259,7 +258,6 @@ class MavlinkBridge:
             for sysid in targets:
                 for reply in replies(sysid, msg):
                     self._send(sysid, reply)
-            self.requests_handled += 1
         return handle
 
     def _command(self, msg: Any) -> None:
