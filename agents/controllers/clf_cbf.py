@@ -14,13 +14,14 @@ omega_max_j age, up to the next step), with a full, unshared decay (`stale_vehic
 if that QP has no solution, the vehicle stops.
 Sampled data (docs/safety.md "Sampled-data margins"): the lane rows carry the margin derived at
 start-up for this scenario (`margins_for_scenario`) scaled by the command gauge rho(u) (cbf.py),
-so stopping keeps every lane row; the vehicle rows keep the
-tuned `h_margin`. Fallback (cbf.py): a QP without the CLF that keeps every lane row and relaxes
-the vehicle rows, else stop; `fallback_mode` says which (1, 2).
+so stopping keeps every lane row; the vehicle rows keep the tuned `h_margin`. Fallback
+(cbf.py): a QP without the CLF that keeps every lane row and relaxes the vehicle rows, else
+stop; `fallback_mode` says which (1, 2).
 A neighbour never heard is last known at its scenario start at t = 0; a vehicle that has not
 heard every neighbour yet after t = 0 (a restarted agent) holds still.
-Path variable: gamma_dot = v_d - k_e tanh(-e' grad p_d) (the (4.1) form of
-the unstated g(e), digest 1.2). Past the end of its path the vehicle drives on straight (exit).
+Path variable: gamma_dot = v_d - k_e tanh(-e' grad p_d) (the (4.1) form of the unstated g(e));
+k_e defaults to v_d, so the path point waits for a vehicle its barriers hold back. Past the end
+of its path the vehicle drives on straight (exit).
 Config keys: docs/safety.md.
 """
 
