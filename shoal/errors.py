@@ -19,8 +19,13 @@ class ScenarioError(ShoalError):
         super().__init__(self._text())
 
     def _text(self) -> str:
-        where = f"{self.file}: " if self.file else ""
-        return f"{where}{self.key}: {self.reason}"
+        where = f"{_one_line(self.file)}: " if self.file else ""
+        return f"{where}{_one_line(self.key)}: {_one_line(self.reason)}"
 
     def in_file(self, file: str) -> ScenarioError:
         return ScenarioError(self.key, self.reason, file)
+
+
+def _one_line(text: str) -> str:
+    """User text inside a one-line error: newlines and other control characters escaped."""
+    return text if text.isprintable() else repr(text)[1:-1]

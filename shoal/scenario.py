@@ -282,6 +282,11 @@ def load(path: str | Path, sets: list[str] | None = None, features: bool = True)
             validate_features(scenario)
     except ScenarioError as exc:
         raise exc.in_file(str(path)) from None
+    except (TypeError, ValueError, KeyError, IndexError, AttributeError) as exc:
+        # a value of a type no check above expected (found by tests/test_fuzz_files.py): one
+        # line all the same, without the key the specific checks would name
+        raise ScenarioError("(a value)", f"unusable: {type(exc).__name__}: {exc}",
+                            str(path)) from None
     return scenario
 
 

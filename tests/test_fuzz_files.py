@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -24,9 +25,14 @@ ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = sorted(p for p in (ROOT / "scenarios").glob("*.toml")
                    if "_30" not in p.stem and "_50" not in p.stem)  # same keys, bigger
 PROBLEMS = sorted((ROOT / "problems").glob("*.toml"))
+EXPLORE = int(os.environ.get("SHOAL_FUZZ_SCALE", "0"))  # > 0: random, that many times more
+
+
 def examples(n: int) -> settings:
-    """n examples a test (bounded for CI: a scenario with lanes takes ~1 s to validate)."""
-    return settings(max_examples=n, deadline=None, derandomize=False,
+    """n examples a test, the same ones every run (CI is a gate: a run fails on this change or
+    on nothing); SHOAL_FUZZ_SCALE=k explores k * n new random ones instead."""
+    return settings(max_examples=n * max(EXPLORE, 1), deadline=None,
+                    derandomize=EXPLORE == 0, database=None,
                     suppress_health_check=[HealthCheck.function_scoped_fixture,
                                            HealthCheck.too_slow])
 

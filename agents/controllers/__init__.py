@@ -26,7 +26,7 @@ CONTROLLERS: dict[str, str] = {
 def make_controller(vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> Controller:
     """Build vehicle `vehicle`'s controller; `key` names its table in errors."""
     name = vehicle.get("controller", "pf")
-    if name not in CONTROLLERS:
+    if not isinstance(name, str) or name not in CONTROLLERS:
         known = ", ".join(sorted(CONTROLLERS))
         raise ScenarioError(f"{key}.controller", f"unknown controller {name!r} (one of {known})")
     module, cls = CONTROLLERS[name].split(":")

@@ -117,7 +117,11 @@ class ClfCbfPathFollowing:
         self.gamma = float(vehicle.get("gamma0", 0.0))
         # derived lane margin of the input box (docs/safety.md "Sampled-data margins"),
         # scaled in the rows by the command gauge rho(u) (cbf.py)
-        self.margins = margins_for_scenario(scenario)
+        try:
+            self.margins = margins_for_scenario(scenario)
+        except ValueError as exc:  # outside the derivation's assumptions: no sound margin
+            raise ScenarioError(key, f"clf_cbf has no sampled-data lane margin here: {exc}") \
+                from None
         self.lane_margin = self.margins.lane or 0.0
 
     def step(self, obs: Observation) -> ControlOutput:

@@ -100,7 +100,7 @@ class CooperativePathFollowing:
         self.paths: dict[int, Path] = {}
         for i, v in enumerate(scenario["vehicles"]):
             if "path" in v:
-                self.paths[int(v["id"])] = path_from_table(v["path"], f"vehicles[{i}].path")
+                self.paths[int(v["id"])] = path_from_table(v.get("path", {}), f"vehicles[{i}].path")
         self.path = self.paths[self.id]
         self.desired = desired_priorities(scenario)
         dt = 1.0 / float(scenario["run"]["control_rate"])

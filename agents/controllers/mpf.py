@@ -78,7 +78,7 @@ class MovingPathFollowing:
         self.gains = ObserverGains.from_rise_time(rise, rise_h)
         if "path" not in vehicle:
             raise ScenarioError(f"{key}.path", "required: the path in the target frame (3.27)")
-        self.path = path_from_table(vehicle["path"], f"{key}.path")
+        self.path = path_from_table(vehicle.get("path", {}), f"{key}.path")
         self.gamma = float(vehicle.get("gamma0", 0.0))
         targets = scenario.get("targets") or []
         prior = targets[0].get("start") if targets and isinstance(targets[0], dict) else None

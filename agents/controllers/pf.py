@@ -28,7 +28,7 @@ class PathFollowing:
         self.omega_max = param(p, "omega_max", float(scenario["world"]["omega_max"]), pk)
         if self.eps[0] == 0:
             raise ScenarioError(f"{pk}.eps", "eps_x must be non-zero (Delta_eps singular, 2.25)")
-        self.path = path_from_table(vehicle["path"], f"{key}.path")
+        self.path = path_from_table(vehicle.get("path", {}), f"{key}.path")
         self.gamma = float(vehicle.get("gamma0", 0.0))
 
     def step(self, obs: Observation) -> ControlOutput:

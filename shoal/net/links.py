@@ -58,7 +58,7 @@ def validate_loss(table: Any, key: str) -> dict[str, Any]:
     if not isinstance(table, dict):
         raise ScenarioError(key, "expected a table like {model = \"bernoulli\", p = 0.1}")
     model = table.get("model", "none")
-    if model not in LOSS_PARAMS:
+    if not isinstance(model, str) or model not in LOSS_PARAMS:
         raise ScenarioError(f"{key}.model", f"unknown loss model {model!r} "
                                             f"({', '.join(LOSS_PARAMS)})")
     allowed = LOSS_PARAMS[model]
