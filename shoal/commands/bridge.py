@@ -10,6 +10,7 @@ import sys
 import threading
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from shoal.errors import ShoalError
 from shoal.transport import add_zenoh_arguments, options_from_args
@@ -133,12 +134,17 @@ def run_mavlink(args: argparse.Namespace) -> int:
         raise ShoalError(f"--out {args.out}: {exc}") from None
     print(f"shoal bridge mavlink: run {run_id}, {len(bridge.systems)} systems to {args.out}",
           flush=True)
+    return _serve(bridge, bridge_bus, stop)
+
+
+def _serve(bridge: Any, bus: Any, stop: threading.Event) -> int:
+    """Run a bridge until `stop`; its session and the bus are closed whatever happens."""
     try:
         bridge.start()
         bridge.run(stop)
     finally:
         bridge.close()
-        bridge_bus.close()
+        bus.close()
     return 0
 
 
@@ -188,10 +194,4 @@ def run_foxglove(args: argparse.Namespace) -> int:
         raise ShoalError(f"--port {args.port}: cannot serve: {exc}") from None
     print(f"shoal bridge foxglove: run {run_id} on ws://{args.host}:{bridge.port}",
           flush=True)
-    try:
-        bridge.start()
-        bridge.run(stop)
-    finally:
-        bridge.close()
-        bus.close()
-    return 0
+    return _serve(bridge, bus, stop)
