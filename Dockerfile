@@ -7,6 +7,8 @@ COPY proto proto
 COPY agents agents
 COPY supervisor supervisor
 COPY simworld simworld
-RUN pip install --no-cache-dir .
+RUN pip install --no-cache-dir . \
+    && useradd --system --uid 10001 --home-dir /nonexistent --shell /usr/sbin/nologin shoal
+USER shoal
 ENTRYPOINT []
 CMD ["shoal", "--help"]

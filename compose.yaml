@@ -3,15 +3,22 @@
 # connected to an in-process Python router. Every Shoal service is the same `shoal` entry point;
 # tests/test_compose.py checks that each command parses with the real CLI.
 #
-#   docker compose up --build            # runs scenarios/default.toml, recording in ./runs/compose
+#   docker compose up --build --abort-on-container-exit   # runs scenarios/default.toml,
+#                                        # recording in ./runs/compose; when the world ends the
+#                                        # run, every container stops
 #
 # Security (docs/faults.md): the router authenticates every service (Zenoh usrpwd) and applies
-# the access control in deploy/zenohd.json5 (each vehicle puts only on its own keys, only the
-# world puts the clock (with the vehicle states), only the supervisor priorities). Credentials are the secret
-# shoal_credentials, read from ./secrets/credentials: one `user:password` line for each of
-# world, supervisor, recorder, launcher, bridge, agent-1, agent-2, agent-3. Create it yourself
-# (e.g. `for u in ...; do echo "$u:$(openssl rand -base64 18)"; done > secrets/credentials`,
-# chmod 600); never commit it (secrets/ is in .gitignore).
+# the access control in deploy/zenohd.json5 (each vehicle puts only on its own keys and declares
+# only its own liveliness token, only the world puts the clock, only the supervisor priorities).
+# The router alone reads the dictionary (secret shoal_credentials, ./secrets/credentials: one
+# `user:password` line for each of world, supervisor, recorder, launcher, bridge, agent-1..3);
+# each service gets only its own password (secret <user>, ./secrets/<user>.password). E.g.
+#   for u in world supervisor recorder launcher bridge agent-1 agent-2 agent-3; do
+#     p=$(openssl rand -base64 18); echo "$u:$p" >> secrets/credentials
+#     echo "$p" > secrets/$u.password; done; chmod 600 secrets/*
+# Never commit them (secrets/ is in .gitignore). The world waits for the recorder, the supervisor
+# and the bridge before tick 0, as under `shoal run`; compose writes no summary.json (the
+# launcher of `shoal run` does). Containers run as the unprivileged user `shoal` (Dockerfile).
 #   mavproxy.py --master=udpin:0.0.0.0:14550   # on the host, to watch the fleet
 
 name: shoal
@@ -23,7 +30,6 @@ x-shoal: &shoal
   volumes:
     - ./scenarios:/scenarios:ro
     - ./runs:/runs
-  secrets: [shoal_credentials]
 
 services:
   zenoh:
@@ -38,19 +44,23 @@ services:
     <<: *shoal
     command: [shoal, world, --run, compose, --scenario, /scenarios/default.toml,
               --run-dir, /runs/compose, --zenoh-mode, client, --connect, "tcp/zenoh:7447",
-              --zenoh-user, world, --zenoh-password-file, /run/secrets/shoal_credentials]
+              --wait-for, recorder/0, --wait-for, supervisor/0, --wait-for, bridge/mavlink,
+              --zenoh-user, world, --zenoh-password-file, /run/secrets/world]
+    secrets: [world]
 
   supervisor:
     <<: *shoal
     command: [shoal, supervisor, --run, compose, --scenario, /scenarios/default.toml,
               --run-dir, /runs/compose, --zenoh-mode, client, --connect, "tcp/zenoh:7447",
-              --zenoh-user, supervisor, --zenoh-password-file, /run/secrets/shoal_credentials]
+              --zenoh-user, supervisor, --zenoh-password-file, /run/secrets/supervisor]
+    secrets: [supervisor]
 
   recorder:
     <<: *shoal
     command: [shoal, recorder, --run, compose, --scenario, /scenarios/default.toml,
               --run-dir, /runs/compose, --zenoh-mode, client, --connect, "tcp/zenoh:7447",
-              --zenoh-user, recorder, --zenoh-password-file, /run/secrets/shoal_credentials]
+              --zenoh-user, recorder, --zenoh-password-file, /run/secrets/recorder]
+    secrets: [recorder]
 
   bridge:
     <<: *shoal
@@ -58,26 +68,44 @@ services:
     command: [shoal, bridge, mavlink, --out, "udpout:host.docker.internal:14550",
               --run, compose, --scenario, /scenarios/default.toml, --run-dir, /runs/compose,
               --zenoh-mode, client, --connect, "tcp/zenoh:7447",
-              --zenoh-user, bridge, --zenoh-password-file, /run/secrets/shoal_credentials]
+              --zenoh-user, bridge, --zenoh-password-file, /run/secrets/bridge]
+    secrets: [bridge]
 
   vehicle-1:
     <<: *shoal
     command: [shoal, agent, --id, "1", --run, compose, --scenario, /scenarios/default.toml,
               --run-dir, /runs/compose, --zenoh-mode, client, --connect, "tcp/zenoh:7447",
-              --zenoh-user, agent-1, --zenoh-password-file, /run/secrets/shoal_credentials]
+              --zenoh-user, agent-1, --zenoh-password-file, /run/secrets/agent-1]
+    secrets: [agent-1]
 
   vehicle-2:
     <<: *shoal
     command: [shoal, agent, --id, "2", --run, compose, --scenario, /scenarios/default.toml,
               --run-dir, /runs/compose, --zenoh-mode, client, --connect, "tcp/zenoh:7447",
-              --zenoh-user, agent-2, --zenoh-password-file, /run/secrets/shoal_credentials]
+              --zenoh-user, agent-2, --zenoh-password-file, /run/secrets/agent-2]
+    secrets: [agent-2]
 
   vehicle-3:
     <<: *shoal
     command: [shoal, agent, --id, "3", --run, compose, --scenario, /scenarios/default.toml,
               --run-dir, /runs/compose, --zenoh-mode, client, --connect, "tcp/zenoh:7447",
-              --zenoh-user, agent-3, --zenoh-password-file, /run/secrets/shoal_credentials]
+              --zenoh-user, agent-3, --zenoh-password-file, /run/secrets/agent-3]
+    secrets: [agent-3]
 
-secrets:
+secrets:  # not in the repository (secrets/ is in .gitignore)
   shoal_credentials:
-    file: ./secrets/credentials  # user:password lines; not in the repository
+    file: ./secrets/credentials  # user:password lines: the router's dictionary only
+  world:
+    file: ./secrets/world.password
+  supervisor:
+    file: ./secrets/supervisor.password
+  recorder:
+    file: ./secrets/recorder.password
+  bridge:
+    file: ./secrets/bridge.password
+  agent-1:
+    file: ./secrets/agent-1.password
+  agent-2:
+    file: ./secrets/agent-2.password
+  agent-3:
+    file: ./secrets/agent-3.password

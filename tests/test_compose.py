@@ -54,3 +54,25 @@ def test_service_command_is_a_real_shoal_command(name):
     assert args.connect == ["tcp/zenoh:7447"]
     assert args.run == "compose"
     assert Path(args.scenario).name == "default.toml"
+
+
+def test_world_waits_for_recorder_supervisor_and_bridge_like_shoal_run():
+    args = build_parser().parse_args(SHOAL["world"]["command"][1:])
+    assert set(args.wait_for) == {"recorder/0", "supervisor/0", "bridge/mavlink"}
+
+
+def test_each_service_reads_only_its_own_password():
+    assert COMPOSE["services"]["zenoh"]["secrets"] == ["shoal_credentials"]
+    for name, service in SHOAL.items():
+        args = build_parser().parse_args(service["command"][1:])
+        assert service["secrets"] == [args.zenoh_user], name
+        assert args.zenoh_password_file == f"/run/secrets/{args.zenoh_user}"
+        assert COMPOSE["secrets"][args.zenoh_user]["file"] == \
+            f"./secrets/{args.zenoh_user}.password"
+
+
+def test_the_build_context_leaves_out_venv_runs_and_secrets_and_runs_unprivileged():
+    ignored = (ROOT / ".dockerignore").read_text().split()
+    assert {".venv", "runs", "secrets", ".git"} <= set(ignored)
+    dockerfile = (ROOT / "Dockerfile").read_text()
+    assert "\nUSER shoal\n" in dockerfile
