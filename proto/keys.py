@@ -35,10 +35,6 @@ class Keys:
         return f"shoal/{self.run}"
 
     @property
-    def all(self) -> str:
-        return f"shoal/{self.run}/**"
-
-    @property
     def clock(self) -> str:
         return f"shoal/{self.run}/clock"
 
