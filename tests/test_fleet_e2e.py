@@ -184,6 +184,19 @@ def test_decode_error_is_what_garbage_raises():
         decode(b"\xff\x00junk")
 
 
+def under_way(out, ticks: int) -> list[int]:
+    """Wait until the fleet in `out` has ticked `ticks` times; the pids of its processes."""
+    from shoal.transport import ZenohBus, ZenohOptions
+
+    info = run_info(out)
+    seen = []
+    bus = ZenohBus(ZenohOptions(connect=[info["endpoint"]]))
+    bus.subscribe(f"shoal/{info['run_id']}/clock", lambda k, p: seen.append(p))
+    wait_for(lambda: len(seen) > ticks, "the run to be under way")
+    bus.close()
+    return [p["pid"] for p in json.loads((out / "processes.json").read_text())]
+
+
 @pytest.mark.parametrize("sig,times,ignored", [(signal.SIGINT, 1, False),
                                                (signal.SIGTERM, 1, False),
                                                (signal.SIGINT, 3, False),
@@ -194,15 +207,7 @@ def test_ctrl_c_stops_every_process_and_keeps_the_recording(tmp_path, sig, times
 
     out = tmp_path / "run"
     proc = start_fleet(out, "--duration", "100000", sigint_ignored=ignored)
-    info = run_info(out)
-    from shoal.transport import ZenohBus, ZenohOptions
-
-    ticks = []
-    bus = ZenohBus(ZenohOptions(connect=[info["endpoint"]]))
-    bus.subscribe(f"shoal/{info['run_id']}/clock", lambda k, p: ticks.append(p))
-    wait_for(lambda: len(ticks) > 20, "the run to be under way")
-    bus.close()
-    pids = [p["pid"] for p in json.loads((out / "processes.json").read_text())]
+    pids = under_way(out, 20)
     for _ in range(times):  # an impatient user: the next ones land during the cleanup
         proc.send_signal(sig)
         try:
@@ -243,15 +248,7 @@ def test_a_fleet_whose_launcher_died_is_reaped(tmp_path):
 
     out = tmp_path / "run"
     proc = start_fleet(out, "--duration", "100000")
-    info = run_info(out)
-    from shoal.transport import ZenohBus, ZenohOptions
-
-    ticks = []
-    bus = ZenohBus(ZenohOptions(connect=[info["endpoint"]]))
-    bus.subscribe(f"shoal/{info['run_id']}/clock", lambda k, p: ticks.append(p))
-    wait_for(lambda: len(ticks) > 5, "the run to be under way")
-    bus.close()
-    pids = [p["pid"] for p in json.loads((out / "processes.json").read_text())]
+    pids = under_way(out, 5)
     proc.kill()
     proc.communicate()
     orphans = reap(proc, out)

@@ -111,7 +111,6 @@ def run_mavlink(args: argparse.Namespace) -> int:
     from shoal.mavlink.bridge import MavlinkBridge
     from shoal.mavlink.geo import origin_of
     from shoal.mavlink.systems import systems_from_scenario
-    from shoal.transport import ZenohBus
 
     if not args.rate > 0:
         raise ShoalError(f"--rate {args.rate:g}: must be positive")
@@ -119,13 +118,7 @@ def run_mavlink(args: argparse.Namespace) -> int:
     scenario = scenario_mod.load(scenario_file, features=False)
     origin = origin_of(scenario, args.origin)
     systems = systems_from_scenario(scenario)
-    try:
-        bridge_bus = ZenohBus(opts, block=lambda key: key.endswith("/control"))
-    except Exception as exc:  # zenoh raises its own ZError on bad endpoints
-        raise ShoalError(f"cannot open the Zenoh session: {exc}") from None
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    bridge_bus, stop = _open(opts)
     try:
         bridge = MavlinkBridge(bridge_bus, run_id, systems, args.out, origin, args.rate,
                                scenario=scenario, targets_as_traffic=args.targets_as_traffic)
@@ -135,6 +128,21 @@ def run_mavlink(args: argparse.Namespace) -> int:
     print(f"shoal bridge mavlink: run {run_id}, {len(bridge.systems)} systems to {args.out}",
           flush=True)
     return _serve(bridge, bridge_bus, stop)
+
+
+def _open(opts: Any) -> tuple[Any, threading.Event]:
+    """A bridge's Zenoh session (only its FleetControl puts block) and the stop flag that
+    SIGTERM and SIGINT set."""
+    from shoal.transport import ZenohBus
+
+    try:
+        bus = ZenohBus(opts, block=lambda key: key.endswith("/control"))
+    except Exception as exc:  # zenoh raises its own ZError on bad endpoints
+        raise ShoalError(f"cannot open the Zenoh session: {exc}") from None
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    return bus, stop
 
 
 def _serve(bridge: Any, bus: Any, stop: threading.Event) -> int:
@@ -165,7 +173,6 @@ def run_foxglove(args: argparse.Namespace) -> int:
     from shoal.attach import attach
     from shoal.foxglove_live import LiveFoxglove
     from shoal.mavlink.geo import origin_of
-    from shoal.transport import ZenohBus
 
     if not 0 <= args.port <= 65535:
         raise ShoalError(f"--port {args.port}: expected 0-65535")
@@ -180,13 +187,7 @@ def run_foxglove(args: argparse.Namespace) -> int:
         raise ShoalError("give --run-dir RUN_DIR of a running fleet (or --run and --scenario)")
     scenario = scenario_mod.load(scenario_file, features=False)
     origin = origin_of(scenario, args.origin)
-    try:
-        bus = ZenohBus(opts, block=lambda key: key.endswith("/control"))
-    except Exception as exc:  # zenoh raises its own ZError on bad endpoints
-        raise ShoalError(f"cannot open the Zenoh session: {exc}") from None
-    stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    bus, stop = _open(opts)
     try:
         bridge = LiveFoxglove(bus, run_id, scenario, origin, args.port, args.host)
     except Exception as exc:  # the SDK raises its own error on a port in use
