@@ -35,7 +35,7 @@ from proto import (
 )
 from shoal.control.resync import closest_gamma, consensus_gamma
 from shoal.net import LinkModel, links_from_scenario
-from shoal.node import Node, SeriesLog
+from shoal.runtime.node import Node, SeriesLog
 
 SAFE_STOP = np.zeros(2)
 PEERS_WAIT_S = 20.0  # wall s an agent waits for the recorder, then its peers, at start-up

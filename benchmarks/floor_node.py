@@ -19,7 +19,7 @@ import numpy as np
 import piqp
 import zenoh
 
-from shoal.transport import ZenohOptions, zenoh_config
+from shoal.runtime.transport import ZenohOptions, zenoh_config
 
 DT = 0.1  # s, the default scenario's control period
 

@@ -1,5 +1,5 @@
 """Fuzz benchmark: a live default-scenario fleet under 10^4 bad messages on every key it
-subscribes to (shoal/fuzz.py). Prints a table (per key: sent, receivers) and the totals, and
+subscribes to (shoal/fleet/fuzz.py). Prints a table (per key: sent, receivers) and the totals, and
 writes benchmarks/results/fuzz.json: sent, expected and counted drops, crashes, publish rate.
 
     .venv/bin/python -m benchmarks.fuzz [--per-key 10000] [--out FILE]
@@ -22,9 +22,9 @@ def main() -> int:
     from fleet import run_info, start_fleet, stop_fleet, wait_for
 
     from proto import Keys
-    from shoal.fuzz import clock_ticks, fleet_targets, fuzz, path_listeners
+    from shoal.fleet.fuzz import clock_ticks, fleet_targets, fuzz, path_listeners
+    from shoal.runtime.transport import ZenohBus, ZenohOptions
     from shoal.scenario import load
-    from shoal.transport import ZenohBus, ZenohOptions
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--per-key", type=int, default=10_000)

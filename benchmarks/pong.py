@@ -4,7 +4,7 @@ import os
 import sys
 import threading
 
-from shoal.transport import ZenohBus, ZenohOptions
+from shoal.runtime.transport import ZenohBus, ZenohOptions
 
 
 def main(endpoint: str) -> None:

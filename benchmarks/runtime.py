@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def floor_ratio(n: int, ticks: int) -> dict:
     """One bare-floor run: world + n agents, `ticks` lockstep ticks at 10 Hz."""
-    from shoal.transport import free_port
+    from shoal.runtime.transport import free_port
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     with tempfile.TemporaryDirectory() as tmp:
@@ -133,7 +133,7 @@ def agent_step_us(samples: int = 3000) -> dict:
 
 
 def zenoh_rtt(samples: int = 2000) -> dict:
-    from shoal.transport import ZenohBus, ZenohOptions, free_port
+    from shoal.runtime.transport import ZenohBus, ZenohOptions, free_port
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     pong = subprocess.Popen([sys.executable, "-m", "benchmarks.pong", endpoint, "120"],

@@ -3,7 +3,7 @@ import sys
 
 
 def _stopped_in_start_up(signum: int, frame: object) -> None:
-    # a fleet process asked to stop before its Node took over SIGTERM (shoal/node.py) has no
+    # a fleet process asked to stop before its Node took over SIGTERM (shoal/runtime/node.py) has no
     # state to save yet: it ends cleanly instead of dying of the signal (exit -15)
     print(f"shoal: stopped by signal {signum} during start-up", file=sys.stderr, flush=True)
     raise SystemExit(0)

@@ -293,7 +293,7 @@ def load(path: str | Path, sets: list[str] | None = None, features: bool = True)
 def validate_features(scenario: dict[str, Any]) -> None:
     """Build every vehicle's controller once, so a bad parameter fails before any process starts."""
     from agents.controllers import make_controller
-    from shoal.faults import faults_from_scenario
+    from shoal.fleet.faults import faults_from_scenario
     from shoal.net import links_from_scenario
     from simworld.perception import obstacles_from_scenario
     from simworld.target import target_from_table

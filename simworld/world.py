@@ -48,7 +48,7 @@ from proto import (
     TickRecord,
     VehicleState,
 )
-from shoal.node import Node, SeriesLog
+from shoal.runtime.node import Node, SeriesLog
 from simworld.deadline import DeadlineStats
 from simworld.dynamics import FleetModel, GaussMarkovGust
 from simworld.perception import detect_from_scenario, obstacle_poses, obstacles_from_scenario

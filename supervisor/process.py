@@ -15,7 +15,7 @@ from __future__ import annotations
 from typing import Any
 
 from proto import Clock, Command, Diagnostics, Event, Priorities, TickRecord, key_class
-from shoal.node import Node
+from shoal.runtime.node import Node
 from supervisor.priority import consistency_graph, consistent_priorities
 
 STALE_TICKS = 5  # a vehicle this many ticks behind no longer holds the computation back

@@ -13,7 +13,7 @@ import numpy as np
 
 from agents.controller import ControlOutput, Neighbour, Observation
 from agents.controllers import make_controller
-from shoal.analysis.deadlock import crossing_order, detect_deadlock
+from shoal.results.deadlock import crossing_order, detect_deadlock
 from shoal.scenario import load
 from supervisor.priority import consistency_graph, consistent_priorities
 

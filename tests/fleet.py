@@ -116,7 +116,7 @@ def fleet_session(info: dict[str, Any], vehicle_ids: list[int], timeout: float =
     what it publishes reaches all of them."""
     import threading
 
-    from shoal.transport import ZenohBus, ZenohOptions
+    from shoal.runtime.transport import ZenohBus, ZenohOptions
 
     mode = "client" if info.get("mode") == "client" else "peer"
     bus = ZenohBus(ZenohOptions(mode=mode, connect=[info["endpoint"]]))

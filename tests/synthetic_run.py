@@ -24,8 +24,8 @@ from proto import (
     VehicleState,
     encode,
 )
-from shoal.foxglove import FoxgloveConverter, JsonChannels
-from shoal.recorder import write_header
+from shoal.foxglove.channels import FoxgloveConverter, JsonChannels
+from shoal.recorder.process import write_header
 from shoal.scenario import dump, load
 
 SCENARIO = """
@@ -133,5 +133,5 @@ def write_run(run_dir: Path, duration: float = 6.0, rate: float = 10.0,
         "run": RUN, "scenario": "synthetic", "duration": duration,
         "vehicles": [{"id": v, "path_error_final": 0.01 * v, "path_error_steady_mean": 0.05 * v,
                       "path_error_max": 0.5 * v, "chattering": {"v": 0.001 * v}}
-                     for v in (1, 2, 3)]}))  # the shape of shoal.summary (docs/summary.md)
+                     for v in (1, 2, 3)]}))  # the shape of shoal.results.summary (docs/summary.md)
     return counts

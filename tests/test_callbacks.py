@@ -28,10 +28,10 @@ from proto import (
     VehicleState,
     encode,
 )
-from shoal import recorder as recorder_mod
 from shoal import scenario as scenario_mod
-from shoal.node import Node
-from shoal.transport import ZenohBus, ZenohOptions, free_port
+from shoal.recorder import process as recorder_mod
+from shoal.runtime.node import Node
+from shoal.runtime.transport import ZenohBus, ZenohOptions, free_port
 from simworld import world as world_process
 from supervisor import process as supervisor_process
 
@@ -99,7 +99,7 @@ def traffic(keys: Keys) -> list[tuple[str, bytes]]:
 
 
 def expected_items(subscribed: list[str], sent: list[tuple[str, bytes]]) -> int:
-    from shoal.transport import _matches
+    from shoal.runtime.transport import _matches
 
     return sum(any(_matches(expr, key) for expr in subscribed) for key, _ in sent)
 

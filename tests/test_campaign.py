@@ -1,4 +1,4 @@
-"""`shoal faults` campaigns (shoal/campaign.py, docs/faults.md "Campaigns")."""
+"""`shoal faults` campaigns (shoal/fleet/campaign.py, docs/faults.md "Campaigns")."""
 
 import json
 import subprocess
@@ -8,7 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from shoal.campaign import CAMPAIGN_KEYS, fold, plan_run, recovery_times, table_row, totals_line
+from shoal.fleet.campaign import (
+    CAMPAIGN_KEYS,
+    fold,
+    plan_run,
+    recovery_times,
+    table_row,
+    totals_line,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -11,7 +11,6 @@ import pytest
 
 from agents.controller import ControlOutput, Neighbour, Observation
 from agents.controllers import make_controller
-from shoal.analysis.deadlock import crossing_order, detect_deadlock
 from shoal.control.cpf import (
     CpfGains,
     NeighbourEstimate,
@@ -20,6 +19,7 @@ from shoal.control.cpf import (
     safe_pf_command,
 )
 from shoal.errors import ScenarioError
+from shoal.results.deadlock import crossing_order, detect_deadlock
 from shoal.scenario import load
 from supervisor.priority import consistency_graph, consistent_priorities
 

@@ -1,10 +1,10 @@
-"""Deadlock detection and crossing order from series (shoal.analysis.deadlock)."""
+"""Deadlock detection and crossing order from series (shoal.results.deadlock)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from shoal.analysis.deadlock import crossing_order, detect_deadlock
+from shoal.results.deadlock import crossing_order, detect_deadlock
 
 V_D = 2.0
 T = np.arange(0.0, 10.0, 0.1)

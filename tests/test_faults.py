@@ -1,10 +1,10 @@
-"""Fault schedules (shoal/faults.py): validation, link overrides, timed actions."""
+"""Fault schedules (shoal/fleet/faults.py): validation, link overrides, timed actions."""
 
 import pytest
 
 from shoal.cli import main
 from shoal.errors import ScenarioError
-from shoal.faults import Schedule, faults_from_scenario, link_overrides, parse_cli_fault
+from shoal.fleet.faults import Schedule, faults_from_scenario, link_overrides, parse_cli_fault
 
 ROOT_SC = {"vehicles": [{"id": 1}, {"id": 2}, {"id": 3}],
            "restart": {"agent": True, "supervisor": False, "recorder": True, "bridge": True,

@@ -125,7 +125,7 @@ def test_a_crashed_agent_stops_the_run_with_its_name(tmp_path):
 
     pid = wait_for(lambda: _pid_of(out, "agent", 2), "agent 2 to start")
     ticks = []
-    from shoal.transport import ZenohBus, ZenohOptions
+    from shoal.runtime.transport import ZenohBus, ZenohOptions
 
     bus = ZenohBus(ZenohOptions(connect=[info["endpoint"]]))
     bus.subscribe(f"shoal/{info['run_id']}/clock", lambda k, p: ticks.append(p))
@@ -186,7 +186,7 @@ def test_decode_error_is_what_garbage_raises():
 
 def under_way(out, ticks: int) -> list[int]:
     """Wait until the fleet in `out` has ticked `ticks` times; the pids of its processes."""
-    from shoal.transport import ZenohBus, ZenohOptions
+    from shoal.runtime.transport import ZenohBus, ZenohOptions
 
     info = run_info(out)
     seen = []

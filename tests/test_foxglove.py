@@ -11,7 +11,7 @@ from synthetic_run import SCENARIO, write_run
 
 from proto import Diagnostics, Event, PathInfo, VehicleState
 from shoal.errors import ScenarioError
-from shoal.foxglove import SCENE_HZ, FoxgloveConverter, topics_of
+from shoal.foxglove.channels import SCENE_HZ, FoxgloveConverter, topics_of
 from shoal.mavlink.geo import DEFAULT_ORIGIN, Origin, geodetic_from_local, origin_of
 from shoal.scenario import load
 
@@ -109,10 +109,10 @@ def mosaic_leaves(node) -> list[str]:
 
 
 def test_the_layout_in_docs_shows_the_channels_the_default_run_has():
-    from shoal.foxglove_layout import DEFAULT_VEHICLES, layout_json
+    from shoal.foxglove.layout import DEFAULT_VEHICLES, layout_json
 
     text = (ROOT / "docs" / "foxglove-layout.json").read_text()
-    assert text == layout_json(DEFAULT_VEHICLES)  # regenerated: python -m shoal.foxglove_layout
+    assert text == layout_json(DEFAULT_VEHICLES)  # regenerated: python -m shoal.foxglove.layout
     doc = json.loads(text)
     assert sorted(mosaic_leaves(doc["layout"])) == sorted(doc["configById"])
     default = load(ROOT / "scenarios" / "default.toml", features=False)

@@ -32,13 +32,13 @@ from proto import (
     decode,
     encode,
 )
-from shoal.attach import attach
 from shoal.cli import main
 from shoal.errors import ShoalError
-from shoal.foxglove_live import MAX_BEHIND, LiveFoxglove
+from shoal.foxglove.live import MAX_BEHIND, LiveFoxglove
 from shoal.mavlink.geo import Origin, geodetic_from_local
+from shoal.runtime.attach import attach
+from shoal.runtime.transport import MemoryBus, free_port
 from shoal.scenario import load
-from shoal.transport import MemoryBus, free_port
 
 RUN = "live"
 

@@ -1,10 +1,10 @@
-"""The fuzzer's payload families (shoal/fuzz.py): every one is a message decode rejects."""
+"""The fuzzer's payload families (shoal/fleet/fuzz.py): every one is a message decode rejects."""
 
 import numpy as np
 import pytest
 
 from proto import DecodeError, Keys, decode
-from shoal.fuzz import FAMILIES, bad_payloads, fleet_targets
+from shoal.fleet.fuzz import FAMILIES, bad_payloads, fleet_targets
 
 
 @pytest.mark.parametrize("target", fleet_targets(Keys("r"), [1, 2])

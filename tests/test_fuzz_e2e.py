@@ -6,7 +6,7 @@ import pytest
 from fleet import SCENARIOS, fleet_session, run_info, start_fleet, stop_fleet, wait_for
 
 from proto import Keys
-from shoal.fuzz import clock_ticks, fleet_targets, fuzz, path_listeners
+from shoal.fleet.fuzz import clock_ticks, fleet_targets, fuzz, path_listeners
 from shoal.scenario import load
 
 pytestmark = pytest.mark.e2e

@@ -13,7 +13,7 @@ from proto import Clock, FleetControl, Keys, TickRecord, VehicleState, decode, e
 from shoal.mavlink.bridge import MavlinkBridge
 from shoal.mavlink.geo import DEFAULT_ORIGIN, local_from_geodetic
 from shoal.mavlink.systems import systems_from_scenario
-from shoal.transport import MemoryBus, free_port
+from shoal.runtime.transport import MemoryBus, free_port
 
 from pymavlink import mavutil  # isort: skip
 

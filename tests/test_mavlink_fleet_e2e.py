@@ -24,7 +24,7 @@ from mavproxy import INSTALL, MAVPROXY, start_mavproxy
 from mcap.reader import make_reader
 
 from proto import Clock, Keys, decode
-from shoal.transport import free_port
+from shoal.runtime.transport import free_port
 
 pytestmark = [pytest.mark.e2e,
               pytest.mark.skipif(not MAVPROXY.exists(), reason=f"MAVProxy missing: {INSTALL}")]

@@ -29,7 +29,7 @@ from mavproxy import INSTALL, MAVPROXY, start_mavproxy
 import shoal.mavlink  # noqa: F401  (MAVLink 2 before pymavlink)
 from proto import Clock, FleetControl, Keys, TargetState, TickRecord, VehicleState, decode, encode
 from shoal.mavlink.geo import DEFAULT_ORIGIN, Origin, local_from_geodetic
-from shoal.transport import ZenohBus, ZenohOptions, free_port
+from shoal.runtime.transport import ZenohBus, ZenohOptions, free_port
 
 from pymavlink import mavutil  # isort: skip
 

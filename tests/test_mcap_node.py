@@ -18,8 +18,8 @@ from mcap.reader import make_reader
 from synthetic_run import RUN, write_run
 
 import shoal
-from shoal.foxglove import SCHEMAS
-from shoal.recover import recover
+from shoal.foxglove.channels import SCHEMAS
+from shoal.recorder.recover import recover
 from shoal.scenario import load
 
 NODE_DIR = Path(__file__).parent / "node"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from shoal.analysis.mpf_metrics import (
+from shoal.results.mpf_metrics import (
     chattering,
     control_effort,
     coordination_error_max,

@@ -7,8 +7,8 @@ import pytest
 from fleet import ROOT, SCENARIOS, shoal_cmd
 
 from shoal.commands.compare import aggregate, controller_sets
+from shoal.results.summary import RunData, build_summary
 from shoal.scenario import load
-from shoal.summary import RunData, build_summary
 
 
 def _run_data(tmp_path, controllers):

@@ -10,7 +10,7 @@ import pytest
 from synthetic_run import pose, write_run
 
 from shoal.cli import main
-from shoal.recording import load_recording
+from shoal.results.recording import load_recording
 
 ALL = {"trajectories", "path_error", "controls", "path_variables", "consensus", "barriers",
        "disturbance"}

@@ -1,4 +1,4 @@
-"""Credentials, generated access control and the compose deployment (shoal/security.py)."""
+"""Credentials, generated access control and the compose deployment (shoal/fleet/security.py)."""
 
 import json
 import os
@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from shoal.security import CredentialsError, acl_config, fleet_users, prepare, put_keys
-from shoal.transport import password_for
+from shoal.fleet.security import CredentialsError, acl_config, fleet_users, prepare, put_keys
+from shoal.runtime.transport import password_for
 
 ROOT = Path(__file__).resolve().parents[1]
 

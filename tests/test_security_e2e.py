@@ -7,7 +7,7 @@ import stat
 import pytest
 from fleet import run_info, start_fleet, stop_fleet, wait_for
 
-from shoal.transport import ZenohBus, ZenohOptions
+from shoal.runtime.transport import ZenohBus, ZenohOptions
 
 pytestmark = pytest.mark.e2e
 
@@ -63,7 +63,7 @@ def test_no_one_declares_another_vehicles_liveliness(tmp_path):
     """agent-1's token for vehicle 2 (or a vehicle 9 that does not exist) is refused at the
     router, so no process sees it; a token the user may declare goes through (the control)."""
     out = tmp_path / "run"
-    from shoal.transport import free_port
+    from shoal.runtime.transport import free_port
 
     # with a MAVLink bridge (to a port nobody reads): its user has tokens of its own kind
     proc = start_fleet(out, "--router", "--duration", "100000", "--mavlink",

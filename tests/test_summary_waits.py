@@ -4,8 +4,8 @@ import json
 
 from fleet import SCENARIOS
 
+from shoal.results.summary import RunData, build_summary
 from shoal.scenario import load
-from shoal.summary import RunData, build_summary
 
 
 def _summary(tmp_path, log):

@@ -9,7 +9,7 @@ import traceback
 from collections.abc import Callable
 
 from shoal.errors import ShoalError
-from shoal.node import Node, add_node_arguments
+from shoal.runtime.node import Node, add_node_arguments
 
 
 def node_parser(sub: argparse._SubParsersAction, name: str,

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from shoal.errors import ShoalError
-from shoal.transport import add_zenoh_arguments, options_from_args
+from shoal.runtime.transport import add_zenoh_arguments, options_from_args
 
 DEFAULT_RATE = 5.0
 DEFAULT_MAVLINK_OUT = "udpout:127.0.0.1:14550"  # where QGroundControl and MAVProxy listen
@@ -94,7 +94,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _mavlink_endpoint(args: argparse.Namespace) -> tuple[str, str, object]:
     """(run id, scenario file, Zenoh options) from --run/--scenario (the launcher's way) or
     from --run-dir's run.json (attaching to a running fleet)."""
-    from shoal.attach import attach
+    from shoal.runtime.attach import attach
 
     if args.run is not None:
         if args.scenario is None:
@@ -133,7 +133,7 @@ def run_mavlink(args: argparse.Namespace) -> int:
 def _open(opts: Any) -> tuple[Any, threading.Event]:
     """A bridge's Zenoh session (only its FleetControl puts block) and the stop flag that
     SIGTERM and SIGINT set."""
-    from shoal.transport import ZenohBus
+    from shoal.runtime.transport import ZenohBus
 
     try:
         bus = ZenohBus(opts, block=lambda key: key.endswith("/control"))
@@ -170,9 +170,9 @@ def _exiting(run: Callable[[argparse.Namespace], int]) -> Callable[[argparse.Nam
 
 def run_foxglove(args: argparse.Namespace) -> int:
     from shoal import scenario as scenario_mod
-    from shoal.attach import attach
-    from shoal.foxglove_live import LiveFoxglove
+    from shoal.foxglove.live import LiveFoxglove
     from shoal.mavlink.geo import origin_of
+    from shoal.runtime.attach import attach
 
     if not 0 <= args.port <= 65535:
         raise ShoalError(f"--port {args.port}: expected 0-65535")

@@ -8,9 +8,9 @@ import sys
 from pathlib import Path
 
 from shoal import scenario as scenario_mod
-from shoal.campaign import TABLE_HEADER, fold, plan_run, run_result, table_row, totals_line
 from shoal.errors import ShoalError
-from shoal.launcher import Launcher, RunOptions
+from shoal.fleet.campaign import TABLE_HEADER, fold, plan_run, run_result, table_row, totals_line
+from shoal.fleet.launcher import Launcher, RunOptions
 
 
 def register(sub: argparse._SubParsersAction) -> None:

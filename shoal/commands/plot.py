@@ -15,8 +15,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from shoal.plots import write_plots
-    from shoal.recording import load_recording, load_scenario
+    from shoal.results.plots import write_plots
+    from shoal.results.recording import load_recording, load_scenario
 
     rec = load_recording(args.run_dir)
     files = write_plots(rec, load_scenario(args.run_dir), args.out or args.run_dir / "plots")

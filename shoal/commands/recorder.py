@@ -13,6 +13,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from shoal.recorder import main
+    from shoal.recorder.process import main
 
     return run_node("recorder", 0, args, main)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from shoal.recover import recover
+from shoal.recorder.recover import recover
 
 
 def register(sub: argparse._SubParsersAction) -> None:

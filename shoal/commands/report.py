@@ -13,7 +13,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from shoal.run_report import write_report
+    from shoal.results.report import write_report
 
     print(write_report(args.run_dir))
     return 0

@@ -9,8 +9,8 @@ import signal
 import sys
 import threading
 
-from shoal.security import router_extra
-from shoal.transport import ZenohOptions, zenoh_config
+from shoal.fleet.security import router_extra
+from shoal.runtime.transport import ZenohOptions, zenoh_config
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from shoal.commands.bridge import DEFAULT_FOXGLOVE_PORT
-from shoal.launcher import DEFAULT_SCENARIO, Launcher, RunOptions, print_summary
+from shoal.fleet.launcher import DEFAULT_SCENARIO, Launcher, RunOptions, print_summary
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -44,7 +44,7 @@ from shoal.mavlink.telemetry import (
     telemetry,
     update,
 )
-from shoal.transport import Bus
+from shoal.runtime.transport import Bus
 
 log = logging.getLogger(__name__)
 mav = mavutil.mavlink

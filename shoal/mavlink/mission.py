@@ -3,7 +3,7 @@
 The mission protocol's download side: MISSION_REQUEST_LIST -> MISSION_COUNT, each
 MISSION_REQUEST_INT (or the older MISSION_REQUEST) -> MISSION_ITEM_INT (MISSION_ITEM). The
 items are MAV_CMD_NAV_WAYPOINTs in MAV_FRAME_GLOBAL_INT sampled along the vehicle's path
-(`WAYPOINTS` points, one lap of a circle, shoal.scene.path_polyline), converted with the run's
+(`WAYPOINTS` points, one lap of a circle, geometry.scene.path_polyline), converted with the run's
 origin (shoal.mavlink.geo); altitude is the origin's. Targets, vehicles without a path and the
 fence and rally lists have no items (MISSION_COUNT 0). Uploads and clears are refused
 (MISSION_ACK MAV_MISSION_DENIED): the fleet's paths come from the scenario.
@@ -26,7 +26,7 @@ WAYPOINTS = 24
 def waypoints(system: System, scenario: dict[str, Any], origin: Origin,
               n: int = WAYPOINTS) -> list[tuple[float, float]]:
     """(lat, lon) in degrees of the mission of one system."""
-    from shoal.scene import path_polyline
+    from shoal.geometry.scene import path_polyline
 
     if system.kind != "vehicle":
         return []

@@ -4,8 +4,8 @@ docs/summary.md).
 Per vehicle running an MPF controller ("nominal", "fosm", "fosm-do"): steady MPF error,
 chattering, effort, DO error, override and target-fixed time. Top level: the coordination
 error of the MPF vehicles and the per-link counters of every agent. "After the transient" is
-the steady window of shoal.summary (t >= run.steady_fraction * sim_time_s). The metrics
-themselves are in shoal.analysis.mpf_metrics.
+the steady window of shoal.results.summary (t >= run.steady_fraction * sim_time_s). The metrics
+themselves are in shoal.results.mpf_metrics.
 """
 
 from __future__ import annotations
@@ -14,14 +14,14 @@ from typing import Any
 
 import numpy as np
 
-from shoal.analysis.mpf_metrics import (
+from shoal.results.mpf_metrics import (
     chattering,
     control_effort,
     coordination_error_max,
     disturbance_estimate_error,
     steady_error,
 )
-from shoal.summary import RunData
+from shoal.results.summary.data import RunData
 
 MPF_CONTROLLERS = ("nominal", "fosm", "fosm-do")
 

@@ -2,7 +2,7 @@
 
 Present only when some vehicle runs the "cpf" controller. Read from world.npz (vehicle
 positions at the control ticks), agent-<id>.npz (gamma, gamma_dot) and the supervisor's and
-agents' stats; the analysis itself is in shoal.analysis.deadlock.
+agents' stats; the analysis itself is in shoal.results.deadlock.
 """
 
 from __future__ import annotations
@@ -11,11 +11,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from shoal.analysis.deadlock import crossing_order, detect_deadlock
 from shoal.geometry.paths import Path, path_from_table
+from shoal.results.deadlock import crossing_order, detect_deadlock
 
 if TYPE_CHECKING:
-    from shoal.summary import RunData
+    from shoal.results.summary.data import RunData
 
 
 def _cpf_vehicles(d: RunData) -> list[dict[str, Any]]:

@@ -44,8 +44,8 @@ from proto import (
     TargetState,
     VehicleState,
 )
+from shoal.geometry.scene import BodyShape, body_shapes, build_paths, lane_polylines, vehicle_paths
 from shoal.mavlink.geo import Origin, geodetic_from_local, origin_of
-from shoal.scene import BodyShape, body_shapes, build_paths, lane_polylines, vehicle_paths
 
 SCENE_HZ = 2.0  # max rate of a vehicle's scene and fix, per sim second
 DIAG_HZ = 5.0  # max rate of a vehicle's diagnostics json channel, per sim second
@@ -339,7 +339,7 @@ class FoxgloveConverter:
 
     def _obstacles(self, msg: Obstacles) -> dict[str, Any]:
         from shoal.geometry.ellipse import fit_to_box
-        from shoal.scene import ellipse_outline
+        from shoal.geometry.scene import ellipse_outline
 
         ratio = float(self.scenario.get("safety", {}).get("obstacle_axis_ratio", 0.6))
         grey, orange = (0.7, 0.7, 0.7), (1.0, 0.55, 0.0)

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from shoal.errors import ShoalError
-from shoal.transport import ZenohOptions, password_for
+from shoal.runtime.transport import ZenohOptions, password_for
 
 
 @dataclass(frozen=True)

@@ -6,8 +6,8 @@ Processes (each its own OS process, own process group, log in RUN_DIR/logs/<name
 live Foxglove bridge). Default topology: peers on 127.0.0.1, everyone connects to the world's
 listening port and Zenoh gossip links the rest; `--router` starts a Python Zenoh router and
 every other process is its client, authenticated with per-run credentials and limited by access
-control generated from the scenario (shoal/security.py). Faults (`[[faults]]`, `--fault`) are
-injected at sim time and killed processes restarted by the `[restart]` policy (shoal/faults.py,
+control generated from the scenario (shoal/fleet/security.py). Faults (`[[faults]]`, `--fault`) are
+injected at sim time and killed processes restarted by the `[restart]` policy (fleet/faults.py,
 docs/faults.md).
 """
 
@@ -32,16 +32,22 @@ from typing import Any
 
 from proto import Clock, DecodeError, FleetControl, Keys, decode, encode
 from shoal import scenario as scenario_mod
-from shoal import security
 from shoal.errors import ShoalError
-from shoal.faults import Action, Schedule, faults_from_scenario, link_overrides, parse_cli_fault
+from shoal.fleet import security
+from shoal.fleet.faults import (
+    Action,
+    Schedule,
+    faults_from_scenario,
+    link_overrides,
+    parse_cli_fault,
+)
 from shoal.mavlink.geo import origin_of, parse_origin
 from shoal.net import links_from_scenario
-from shoal.node import INCARNATION_ENV
-from shoal.summary import RunData, write_summary
-from shoal.transport import ZenohBus, ZenohOptions, free_port
+from shoal.results.summary import RunData, write_summary
+from shoal.runtime.node import INCARNATION_ENV
+from shoal.runtime.transport import ZenohBus, ZenohOptions, free_port
 
-DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "default.toml"
+DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "default.toml"
 AGENT_EXIT_GRACE_S = 15.0
 STOP_GRACE_S = 20.0
 RESTART_UP_TIMEOUT_S = 15.0  # wall s the clock waits for a restarted process's token
@@ -286,7 +292,7 @@ class Launcher:
         if self.opts.foxglove is not None:
             from shoal.commands.bridge import foxglove_argv
 
-            # the bridges' user: control and events, tokens alive/bridge/* (shoal/security.py)
+            # the bridges' user: control and events, tokens alive/bridge/* (shoal/fleet/security.py)
             self.child("foxglove", 0, [*foxglove_argv(self.opts.foxglove), *common, *rest],
                        user="bridge")
         self.watch_opts = ZenohOptions(
@@ -541,7 +547,7 @@ class Launcher:
         self.write_fault_log()
         self.write_stats()
         if any(c.role == "recorder" and (c.incarnation or c.injected) for c in self.children):
-            from shoal.recover import recover
+            from shoal.recorder.recover import recover
 
             recover(self.run_dir)
         records = [r for c in self.children for r in c.records()]

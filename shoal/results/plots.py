@@ -26,8 +26,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from shoal.recording import Recording  # noqa: E402
-from shoal.scene import body_shapes, lane_polylines, vehicle_paths  # noqa: E402
+from shoal.geometry.scene import body_shapes, lane_polylines, vehicle_paths  # noqa: E402
+from shoal.results.recording import Recording  # noqa: E402
 
 CORRECTION_TERMS = ("v_r", "g_e", "g_omega", "consensus_error", "correction")
 BARRIERS = ("barrier_min_vehicle", "barrier_min_lane", "barrier_min_obstacle", "min_distance")

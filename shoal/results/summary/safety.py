@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from shoal.summary import RunData, _num
+from shoal.results.summary.data import RunData, num
 
 CLASSES = ("vehicle", "lane", "obstacle")
 
@@ -22,7 +22,7 @@ def safety(d: RunData) -> dict[str, Any]:
                 if len(s.get(f"v_barrier_min_{cls}", ()))]
         barrier[cls] = min(mins) if mins else None
     return {"safety": {"violations": world.get("violations"),
-                       "min_clearance_m": _num(world.get("min_clearance_m")),
+                       "min_clearance_m": num(world.get("min_clearance_m")),
                        "barrier_min": barrier,
                        "sampled_margins": sampled_margins(d.scenario)}}
 

@@ -11,7 +11,7 @@ start, geodetic origin) and the resolved scenario as the attachment scenario.tom
 
 Channels: every key (topic = the Zenoh key, message encoding "msgpack", no schema;
 undecodable payloads are kept too), plus json channels with Foxglove schemas from
-shoal.foxglove.FoxgloveConverter. log_time is sim time (ns): the message's own `t`, else the
+foxglove.channels.FoxgloveConverter. log_time is sim time (ns): the message's own `t`, else the
 latest clock. On stop it drains what is still arriving, then closes the file with finish().
 """
 
@@ -27,9 +27,9 @@ from mcap.writer import CompressionType, Writer
 
 import shoal
 from proto import Clock, Command, DecodeError, TickRecord, decode, encode, key_class
-from shoal.foxglove import FoxgloveConverter, JsonChannels
+from shoal.foxglove.channels import FoxgloveConverter, JsonChannels
 from shoal.mavlink.geo import origin_of, origin_text
-from shoal.node import Node
+from shoal.runtime.node import Node
 
 QUIET_S = 0.3  # on stop: finish once nothing arrived for this long
 DRAIN_CAP_S = 10.0

@@ -29,7 +29,7 @@ import numpy as np
 
 from proto import DecodeError, Keys, Message, decode, encode, key_class
 from shoal import scenario as scenario_mod
-from shoal.transport import ZenohBus, add_zenoh_arguments, options_from_args
+from shoal.runtime.transport import ZenohBus, add_zenoh_arguments, options_from_args
 
 INCARNATION_ENV = "SHOAL_INCARNATION"  # set by the launcher: 1, 2, ... for restarts
 

@@ -73,7 +73,7 @@ def coordination_recovery(run_dir: Path, t_restart: float,
     (`stays_below_s`, 0 if never above); None if the agents left no gamma series."""
     import tomllib
 
-    from shoal.summary import RunData
+    from shoal.results.summary import RunData
 
     sc = tomllib.loads((run_dir / "scenario.toml").read_text())
     d = RunData.load(run_dir, sc, [], 0.0)

@@ -1,4 +1,4 @@
-"""One HTML page per run: the figures of shoal/plots.py and the summary table (summary.json).
+"""One HTML page per run: the figures of results/plots.py and the summary table (summary.json).
 
 Reads only RUN_DIR/run.mcap, RUN_DIR/summary.json and RUN_DIR/scenario.toml; writes
 RUN_DIR/plots/*.png and RUN_DIR/report.html, one self-contained file (the figures embedded as
@@ -14,8 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from shoal.errors import ShoalError
-from shoal.plots import write_plots
-from shoal.recording import Recording, load_recording, load_scenario
+from shoal.results.plots import write_plots
+from shoal.results.recording import Recording, load_recording, load_scenario
 
 TITLES = {"trajectories": "Trajectories", "path_error": "Path-error norms",
           "controls": "Control signals and saturation", "path_variables":

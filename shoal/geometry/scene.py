@@ -1,6 +1,7 @@
 """What a run looks like on a map, from its scenario: path and lane polylines, barrier shapes.
 
-Pure geometry shared by the Foxglove channels (shoal/foxglove.py) and the plots (shoal/plots.py).
+Pure geometry shared by the Foxglove channels (shoal/foxglove/channels.py) and the plots
+(shoal/results/plots.py).
 Anything the scenario does not define (no path, an unbuildable table) is left out, never raised:
 drawing must not fail a run that the controllers accepted.
 """

@@ -3,7 +3,7 @@
 A read-only fleet subscriber, like the recorder: the world's TickRecord (each tick's Clock, with
 every vehicle's state, and the Commands with their Diagnostics and PathInfo), events,
 priorities and control; never a vehicle's own keys. It serves the json channels of the
-recording (shoal.foxglove.FoxgloveConverter: /tf, poses, fixes, scenes, diagnostics, events,
+recording (channels.FoxgloveConverter: /tf, poses, fixes, scenes, diagnostics, events,
 priorities) with log times in sim time, and broadcasts the sim time as the server time, so the
 app's clock follows the fleet.
 
@@ -42,9 +42,9 @@ from proto import (
     decode,
     encode,
 )
-from shoal.foxglove import SCHEMAS, FoxgloveConverter, encode_json, topics_of
+from shoal.foxglove.channels import SCHEMAS, FoxgloveConverter, encode_json, topics_of
 from shoal.mavlink.geo import Origin
-from shoal.transport import Bus
+from shoal.runtime.transport import Bus
 
 PAUSED = "paused"  # the parameter
 POLL_S = 0.2  # wall s the main loop waits for the inbox before checking `stop`

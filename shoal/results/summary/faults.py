@@ -1,27 +1,10 @@
 """Summary keys of fault runs (docs/summary.md, "Faults and restarts"): `faults`, `restarts`,
-`rejoin_time_s`, the launcher's restart waits that timed out (`lockstep.wait_timeouts`), and the
-merging of restarted processes' files (<name>@<n>) into one series."""
+`rejoin_time_s`, the launcher's restart waits that timed out (`lockstep.wait_timeouts`)."""
 
 from __future__ import annotations
 
 import json
 from typing import Any
-
-import numpy as np
-
-
-def merge_incarnations(series: dict[str, dict[str, np.ndarray]]) -> None:
-    """Append each restarted process's series (`agent-2@1`, ...) to its base name's, in order
-    (a SIGKILLed incarnation leaves none), so per-vehicle sections see the whole run."""
-    for name in sorted((n for n in series if "@" in n), key=lambda n: int(n.split("@")[1])):
-        base = name.split("@")[0]
-        part = series.pop(name)
-        if base not in series:
-            series[base] = part
-            continue
-        old = series[base]
-        series[base] = {k: np.concatenate([old[k], part[k]]) for k in old
-                        if k in part and old[k].shape[1:] == part[k].shape[1:]}
 
 
 def launcher_wait_timeouts(d: Any) -> dict[str, int]:

@@ -6,7 +6,7 @@ LocationFix tracks, plots of the path error and of the barrier minima per vehicl
 events, and pause/resume buttons (services of the live bridge, docs/operations.md). Written for
 vehicles 1..3 (the default scenario); the panels' settings take more.
 
-    python -m shoal.foxglove_layout > docs/foxglove-layout.json
+    python -m shoal.foxglove.layout > docs/foxglove-layout.json
 """
 
 from __future__ import annotations

@@ -1,1 +1,0 @@
-"""Offline analysis of recorded runs: pure functions of time-series arrays."""

@@ -1,0 +1,2 @@
+"""The recorder process (RUN_DIR/run.mcap) and `shoal recover` of its segments.
+`python -m shoal.recorder` is `shoal recorder`."""
