@@ -78,7 +78,14 @@ class ControlOutput:
 
 class Controller(Protocol):
     """A vehicle controller. `step` must return finite numbers; on failure it returns its
-    documented fallback and says so in `qp`."""
+    documented fallback and says so in `qp`.
+
+    Traits the vehicle loop reads: `coordinated`, the path variable follows a consensus with the
+    neighbours' (it is re-initialised from theirs after a restart); `resync`, the controller has
+    a path variable `gamma` that a restarted process re-initialises (docs/faults.md)."""
+
+    coordinated: bool
+    resync: bool
 
     def step(self, obs: Observation) -> ControlOutput: ...
 

@@ -36,11 +36,11 @@ from proto import (
 from shoal.control.resync import closest_gamma, consensus_gamma
 from shoal.net import LinkModel, links_from_scenario
 from shoal.runtime.node import Node, SeriesLog
+from supervisor.priority import desired_priorities
 
 SAFE_STOP = np.zeros(2)
 PEERS_WAIT_S = 20.0  # wall s an agent waits for the recorder, then its peers, at start-up
 PATH_WAIT_S = 0.5  # wall s an agent waits for a live neighbour's PathInfo of the last tick
-COORDINATED = ("nominal", "fosm", "fosm-do", "cpf")  # controllers with a gamma consensus
 WORLD_GONE_GRACE_S = 5.0  # wall s without the world's token before the agent gives up
 
 
@@ -83,7 +83,7 @@ class Agent:
         self.path_sources: set[int] | None = getattr(self.controller, "path_sources", None)
         self.lockstep = sc["run"]["mode"] == "lockstep"
         self.priority_order = bool(sc["network"]["priority_order"])
-        self.desired_priority = {v["id"]: int(v.get("priority", v["id"])) for v in sc["vehicles"]}
+        self.desired_priority = desired_priorities(sc)
         self.log = SeriesLog()
         self.qp_infeasible_reported = False
         self.last_u = np.zeros(2)
@@ -93,7 +93,7 @@ class Agent:
         self.t = 0.0
         self.world_up = False
         # a restarted agent re-initialises its path variable (docs/faults.md)
-        self.resync_pending = node.incarnation > 0 and hasattr(self.controller, "gamma")
+        self.resync_pending = node.incarnation > 0 and self.controller.resync
 
     def link(self, name: str) -> LinkModel:
         model = self.links.get(name)
@@ -281,7 +281,7 @@ class Agent:
         """Re-initialise a restarted agent's gamma: the neighbours' consensus (coordinated
         controllers, once one is heard) or the closest point of its own finite path. True once
         done (or when neither applies: it keeps gamma0)."""
-        if self.vehicle["controller"] in COORDINATED:
+        if self.controller.coordinated:
             gamma = consensus_gamma(self.neighbours.values(), obs.t)
             if gamma is None:
                 return False

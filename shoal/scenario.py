@@ -297,7 +297,9 @@ def validate_features(scenario: dict[str, Any]) -> None:
     from shoal.net import links_from_scenario
     from simworld.perception import obstacles_from_scenario
     from simworld.target import target_from_table
+    from supervisor.priority import desired_priorities
 
+    desired_priorities(scenario)
     links_from_scenario(scenario)
     faults_from_scenario(scenario)
     obstacles_from_scenario(scenario)

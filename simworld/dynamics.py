@@ -13,6 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shoal.control.rk4 import rk4_step
+from shoal.geometry.frames import wrap_angle
+
 
 @dataclass
 class FleetModel:
@@ -51,17 +54,12 @@ class FleetModel:
     def step(self, x: np.ndarray, u_sat: np.ndarray, d_v: np.ndarray, d_omega: np.ndarray,
              dt: float) -> np.ndarray:
         """One RK4 step of length dt with saturated commands `u_sat` (see `saturate`)."""
-        f = self.derivative
-        k1 = f(x, u_sat, d_v, d_omega)
-        k2 = f(x + 0.5 * dt * k1, u_sat, d_v, d_omega)
-        k3 = f(x + 0.5 * dt * k2, u_sat, d_v, d_omega)
-        k4 = f(x + dt * k3, u_sat, d_v, d_omega)
-        out = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out = rk4_step(lambda z: self.derivative(z, u_sat, d_v, d_omega), x, dt)
         if self.tau <= 0:
             out[:, 3:5] = u_sat
         elif self.integrator.any():
             out[self.integrator, 3:5] = u_sat[self.integrator]
-        out[:, 2] = (out[:, 2] + np.pi) % (2 * np.pi) - np.pi
+        out[:, 2] = wrap_angle(out[:, 2])
         return out
 
 

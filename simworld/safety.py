@@ -1,4 +1,4 @@
-"""The world's independent safety check (issue 3): every physics step, the TRUE body ellipses
+"""The world's independent safety check: every physics step, the TRUE body ellipses
 are tested exactly against each other, against the obstacle ellipses and against the lane
 limits, and the minimum clearance and every violation are recorded.
 
@@ -28,6 +28,7 @@ from scipy.interpolate import BSpline, insert
 
 from shoal.geometry.body import vehicle_body
 from shoal.geometry.ellipse import Ellipse, box_corners, clearance, fit_to_box, pair_barrier
+from shoal.geometry.frames import wrap_angle
 from shoal.geometry.lanes import SplineCurve, curve_clearance, lane_barrier, lanes_from_scenario
 from simworld.perception import obstacles_from_scenario
 
@@ -151,7 +152,7 @@ class SafetyMonitor:
         c, then = last
         move = 0.0
         for e0, e1 in zip(then, now, strict=True):
-            turn = abs((e1.angle - e0.angle + np.pi) % (2 * np.pi) - np.pi)
+            turn = abs(wrap_angle(e1.angle - e0.angle))
             move += float(np.hypot(*(e1.center - e0.center))) + float(max(e1.axes)) * turn
         return c - move
 

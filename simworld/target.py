@@ -22,13 +22,10 @@ from typing import Any
 import numpy as np
 
 from shoal.errors import ScenarioError
+from shoal.geometry.frames import wrap_angle
 
 TARGET_KEYS = {"id", "start", "center", "radius", "speed", "clockwise", "report_rate",
                "k_field", "k_heading", "omega_max", "name"}
-
-
-def _wrap(a: float) -> float:
-    return float((a + np.pi) % (2 * np.pi) - np.pi)
 
 
 @dataclass(frozen=True)
@@ -51,7 +48,7 @@ class CircleTarget:
     def command(self, pose: np.ndarray) -> np.ndarray:
         """Pose [x, y, psi] -> unicycle command [v, omega]."""
         s = -1.0 if self.clockwise else 1.0
-        err = _wrap(self.desired_heading(pose) - float(pose[2]))
+        err = wrap_angle(self.desired_heading(pose) - float(pose[2]))
         omega = s * self.speed / self.radius + self.k_heading * err
         return np.array([self.speed, float(np.clip(omega, -self.omega_max, self.omega_max))])
 

@@ -31,8 +31,25 @@ restricted to each component is a permutation of alpha_d there (priorities stay 
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
+from typing import Any
+
+from shoal.errors import ScenarioError
 
 ConsistencyGraph = dict[int, set[int]]  # vehicle id -> ids it shares an active barrier with
+
+
+def desired_priorities(scenario: Mapping[str, Any]) -> dict[int, int]:
+    """Vehicle id -> desired priority (key `priority`, default the id); must be distinct."""
+    out: dict[int, int] = {}
+    for i, v in enumerate(scenario["vehicles"]):
+        prio = v.get("priority", v["id"])
+        if isinstance(prio, bool) or not isinstance(prio, int):
+            raise ScenarioError(f"vehicles[{i}].priority", f"expected an integer, got {prio!r}")
+        if prio in out.values():
+            raise ScenarioError(f"vehicles[{i}].priority",
+                                f"priority {prio} is used twice (priorities must be distinct)")
+        out[v["id"]] = prio
+    return out
 
 
 def consistency_graph(reports: Mapping[int, Iterable[int]],

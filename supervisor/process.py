@@ -16,7 +16,7 @@ from typing import Any
 
 from proto import Clock, Command, Diagnostics, Event, Priorities, TickRecord, key_class
 from shoal.runtime.node import Node
-from supervisor.priority import consistency_graph, consistent_priorities
+from supervisor.priority import consistency_graph, consistent_priorities, desired_priorities
 
 STALE_TICKS = 5  # a vehicle this many ticks behind no longer holds the computation back
 
@@ -26,7 +26,7 @@ class Supervisor:
         self.node = node
         sc = node.scenario
         self.ids = [v["id"] for v in sc["vehicles"]]
-        self.desired = {v["id"]: int(v.get("priority", v["id"])) for v in sc["vehicles"]}
+        self.desired = desired_priorities(sc)
         self.gate = bool(sc["priorities"])
         self.period = 1.0 / sc["supervisor"]["rate"]
         self.next_t = 0.0

@@ -41,7 +41,7 @@ def test_filter_returns_the_closest_safe_command_when_a_barrier_is_active():
     a, b = rows[0].a, rows[0].b
     assert out.status == "solved" and out.active == [0]
     assert a @ out.u + b == pytest.approx(0.0, abs=1e-7)
-    # single active row: closed form u* = u_pf + max(0, -(a u_pf + b)) a / |a|^2 (digest 1.1)
+    # single active row: closed form u* = u_pf + max(0, -(a u_pf + b)) a / |a|^2
     assert np.allclose(out.u, u_pf - (a @ u_pf + b) * a / (a @ a), atol=1e-6)
 
 

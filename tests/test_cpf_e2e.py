@@ -1,4 +1,4 @@
-"""Safe cooperative path following through real processes and Zenoh (issue 8, thesis 4.3.5).
+"""Safe cooperative path following through real processes and Zenoh (thesis 4.3.5).
 
 Three fleet runs, each shared by several tests: the crossing without priorities (deadlock),
 the crossing with priorities and the supervisor killed at 6 s (after every vehicle has crossed),

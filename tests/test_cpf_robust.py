@@ -1,4 +1,4 @@
-"""Robust barrier rows for one-tick-old neighbour estimates (docs/cpf.md, issue 8): (4.30r) and
+"""Robust barrier rows for one-tick-old neighbour estimates (docs/cpf.md): (4.30r) and
 (4.27r) in a pure two-vehicle loop where the higher-priority neighbour's rate/command jumps by
 the bound between ticks, which vehicle i cannot see until the next tick."""
 

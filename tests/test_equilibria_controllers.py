@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from shoal.control.rk4 import rk4
 from shoal.equilibria.analysis import analyse
 from shoal.equilibria.compatibility import compatible_hessian, is_compatible, monotonicity_margin
 from shoal.equilibria.controllers import (
@@ -13,7 +14,7 @@ from shoal.equilibria.controllers import (
     rotating_from_problem,
 )
 from shoal.equilibria.problem_file import load_problem
-from shoal.equilibria.simulator import ended_at, rk4, single_cbf_closed_loop
+from shoal.equilibria.simulator import ended_at, single_cbf_closed_loop
 
 
 def test_200_random_initial_conditions_end_at_origin_or_stable_equilibrium():

@@ -1,4 +1,4 @@
-"""Moving path following end to end (issue 7): `shoal compare` and `shoal run` through real
+"""Moving path following end to end: `shoal compare` and `shoal run` through real
 processes over Zenoh. Three fleets: the three controllers on mpf_auv, cmpf_auv with 30% bursty
 loss on every link, and mpf_auv with a 30 s target-link outage."""
 

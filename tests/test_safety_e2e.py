@@ -1,4 +1,4 @@
-"""Safety filter (4.5) and CLF-CBF path following (4.23) end to end (issue 3): separate OS
+"""Safety filter (4.5) and CLF-CBF path following (4.23) end to end: separate OS
 processes over Zenoh, with the world's exact check of the true ellipses and lanes every physics
 step (`[safety] exact_check = true` in the scenario files)."""
 

@@ -23,13 +23,7 @@ from shoal.equilibria.controllers import AdaptiveCLF, ControlFailure, RotatingCL
 from shoal.equilibria.generalised_qp import solve_generalised_qp
 from shoal.equilibria.problem import QuadraticProblem
 from shoal.errors import ScenarioError
-
-
-def obstacle_hessian(axes: np.ndarray, angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    R = np.array([[c, -s], [s, c]])
-    return R @ np.diag(1.0 / axes**2) @ R.T
-
+from shoal.geometry.ellipse import ellipse_matrix
 
 OBSTACLE_KEYS = {"center", "axes", "angle"}
 
@@ -57,7 +51,7 @@ def _problem(vehicle: dict[str, Any], key: str, p: dict[str, Any]) -> QuadraticP
         axes = np.asarray(param(ob, "axes", [1.0, 1.0], ok), float)
         if np.any(axes <= 0):
             raise ScenarioError(f"{ok}.axes", "must be > 0")
-        hs.append(obstacle_hessian(axes, param(ob, "angle", 0.0, ok)))
+        hs.append(ellipse_matrix(param(ob, "angle", 0.0, ok), axes))
         cs.append(center)
     H = np.asarray(param(p, "clf_hessian", [[1.0, 0.0], [0.0, 1.0]], f"{key}.params"), float)
     if not np.allclose(H, H.T) or np.min(np.linalg.eigvalsh(H)) <= 0:
@@ -69,6 +63,8 @@ def _problem(vehicle: dict[str, Any], key: str, p: dict[str, Any]) -> QuadraticP
 
 
 class _Base:
+    coordinated = False  # traits read by the vehicle loop (agents/controller.py)
+    resync = False
     # whose PathInfo this controller uses: nobody's (the vehicle process subscribes to none)
     path_sources: frozenset[int] | None = frozenset()
 

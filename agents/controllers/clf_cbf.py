@@ -58,6 +58,9 @@ def dead_reckon(nb: Neighbour, t: float) -> np.ndarray:
 
 
 class ClfCbfPathFollowing:
+    coordinated = False  # traits read by the vehicle loop (agents/controller.py)
+    resync = True
+
     def __init__(self, vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> None:
         p = controller_params(vehicle, scenario)
         pk = f"{key}.params"

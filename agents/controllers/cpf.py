@@ -50,27 +50,17 @@ from shoal.control.cpf_shared import shared_command, shared_rate
 from shoal.control.stale import reach_radius
 from shoal.errors import ScenarioError
 from shoal.geometry.paths import Path, path_from_table
+from supervisor.priority import desired_priorities
 
 RELEASE_DISTANCE = 2.0  # x D_s: a trapped vehicle's swap ends this far from the other [ours]
 PAIR_RATE = 10.0  # 1/s, beta of the shared pair rows (4.30s)/(4.27s): docs/cpf.md [ours]
 DEFAULT_SAFETY_DISTANCE = 1.0  # m, D_s when the scenario has no [cpf] table (thesis: unstated)
 
 
-def desired_priorities(scenario: dict[str, Any]) -> dict[int, int]:
-    """Vehicle id -> desired priority (key `priority`, default the id); must be distinct."""
-    out: dict[int, int] = {}
-    for i, v in enumerate(scenario["vehicles"]):
-        prio = v.get("priority", v["id"])
-        if isinstance(prio, bool) or not isinstance(prio, int):
-            raise ScenarioError(f"vehicles[{i}].priority", f"expected an integer, got {prio!r}")
-        if prio in out.values():
-            raise ScenarioError(f"vehicles[{i}].priority",
-                                f"priority {prio} is used twice (priorities must be distinct)")
-        out[v["id"]] = prio
-    return out
-
-
 class CooperativePathFollowing:
+    coordinated = True  # traits read by the vehicle loop (agents/controller.py)
+    resync = True
+
     def __init__(self, vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> None:
         p = controller_params(vehicle, scenario)
         pk = f"{key}.params"

@@ -39,6 +39,9 @@ from shoal.geometry.paths import path_from_table
 class MovingPathFollowing:
     """Shared machinery; subclasses fix `robust` (sliding term) and `observer` (DO)."""
 
+    coordinated = True  # traits read by the vehicle loop (agents/controller.py)
+    resync = True
+
     robust = False
     observer = False
 

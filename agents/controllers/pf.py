@@ -14,6 +14,8 @@ from shoal.geometry.paths import path_from_table
 
 
 class PathFollowing:
+    coordinated = False  # traits read by the vehicle loop (agents/controller.py)
+    resync = True
     # whose PathInfo this controller uses: nobody's (the vehicle process subscribes to none)
     path_sources: frozenset[int] | None = frozenset()
 

@@ -49,6 +49,8 @@ SEA_KEYS = ("d_v_bound", "d_omega_bound", "position_error", "heading_error", "au
 
 
 class SafetyFilter:
+    coordinated = False  # traits read by the vehicle loop (agents/controller.py)
+    resync = True
     # whose PathInfo this controller uses: nobody's (the vehicle process subscribes to none)
     path_sources: frozenset[int] | None = frozenset()
 

@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 
+from shoal.control.rk4 import rk4
 from shoal.equilibria.analysis import analyse
 from shoal.equilibria.compatibility import compatible_hessian
 from shoal.equilibria.controllers import (
@@ -16,11 +17,11 @@ from shoal.equilibria.controllers import (
     rotating_from_problem,
 )
 from shoal.equilibria.problem_file import load_problem
-from shoal.equilibria.simulator import ended_at, rk4
+from shoal.equilibria.simulator import ended_at
 from shoal.errors import ScenarioError, ShoalError
 
 END_TOL = 1e-2  # distance to call a final state "at" the origin or an equilibrium
-ROTATING_END_TOL = 0.1  # radius of the neighbourhood the rotating CLF reaches (digest 5.2.2 (a))
+ROTATING_END_TOL = 0.1  # radius of the neighbourhood the rotating CLF reaches (sec. 5.2.2 (a))
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

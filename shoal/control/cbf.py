@@ -44,9 +44,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from shoal.control.pf import delta_eps, offset_point, rot
+from shoal.control.pf import delta_eps, offset_point
 from shoal.control.qp import solve_qp
 from shoal.geometry.ellipse import Ellipse, pair_barrier
+from shoal.geometry.frames import rot
 from shoal.geometry.lanes import SplineCurve, lane_barriers
 
 ACTIVE_TOL = 1e-6  # a row with a.u + b below this is reported active

@@ -12,12 +12,8 @@ import math
 
 import numpy as np
 
-from shoal.control.pf import delta_eps, rot
-
-
-def skew(w: float) -> np.ndarray:
-    """S(w) = [[0, -w], [w, 0]] (planar cross product with w e_z)."""
-    return np.array([[0.0, -w], [w, 0.0]])
+from shoal.control.pf import delta_eps
+from shoal.geometry.frames import rot, skew
 
 
 def virtual_point(p_t: np.ndarray, psi_t: float, p_d_t: np.ndarray) -> np.ndarray:

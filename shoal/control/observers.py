@@ -18,12 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shoal.geometry.frames import wrap_angle
+
 RISE_FACTOR = 3.358  # 10-90% rise time of a critically damped 2nd-order system, times a
-
-
-def wrap(angle: float) -> float:
-    """Wrap to [-pi, pi)."""
-    return (float(angle) + math.pi) % (2 * math.pi) - math.pi
 
 
 def critically_damped_gains(rise_time: float) -> tuple[float, float]:
@@ -67,10 +64,10 @@ def observer_step(s: ObserverState, pose: np.ndarray, u: np.ndarray, g: Observer
     px, py = float(s.p_hat[0]), float(s.p_hat[1])
     dvx, dvy = float(s.d_v_hat[0]), float(s.d_v_hat[1])
     ex, ey = x - px, y - py
-    e_psi = wrap(psi - s.psi_hat)  # heading residual wrapped
+    e_psi = wrap_angle(psi - s.psi_hat)  # heading residual wrapped
     p_hat = np.array([px + dt * (math.cos(psi) * v + dvx + g.k1 * ex),  # (3.14)
                       py + dt * (math.sin(psi) * v + dvy + g.k1 * ey)])
     d_v_hat = np.array([dvx + dt * g.k2 * ex, dvy + dt * g.k2 * ey])  # (3.14)
-    psi_hat = wrap(s.psi_hat + dt * (omega + s.d_omega_hat + g.kw1 * e_psi))  # (3.15)
+    psi_hat = wrap_angle(s.psi_hat + dt * (omega + s.d_omega_hat + g.kw1 * e_psi))  # (3.15)
     d_omega_hat = s.d_omega_hat + dt * g.kw2 * e_psi  # (3.15)
     return ObserverState(p_hat, d_v_hat, psi_hat, d_omega_hat)

@@ -2,14 +2,9 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-
-def rot(phi: float) -> np.ndarray:
-    c, s = math.cos(phi), math.sin(phi)
-    return np.array([[c, -s], [s, c]])
+from shoal.geometry.frames import rot
 
 
 def delta_eps(eps: np.ndarray) -> np.ndarray:

@@ -1,7 +1,7 @@
 """The one validating wrapper around piqp's dense solver that every Shoal QP goes through.
 
 piqp form: min 1/2 x'Px + c'x  s.t.  h_l <= Gx <= h_u,  x_l <= x <= x_u.
-piqp traps (../shared/dependency-notes.md): arguments by keyword only; shapes checked here
+piqp traps (measured with piqp 0.7): arguments by keyword only; shapes checked here
 (piqp does not raise on a wrong shape); `solve` only after a successful `setup`; the status is
 always checked (an infeasible problem returns a finite, meaningless x); NaN input (also a NaN
 bound) is rejected here instead of reaching the solver.

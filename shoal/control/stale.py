@@ -1,4 +1,4 @@
-"""Safety with stale neighbour information (docs/faults.md, issue 6 item 3).
+"""Safety with stale neighbour information (docs/faults.md).
 
 A barrier that uses a neighbour's last reported position must hold for wherever the neighbour
 may be now. Since its message of age `age` s, a neighbour with speed at most `v_max` (m/s) can

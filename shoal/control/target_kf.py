@@ -16,7 +16,7 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 from scipy.signal import cont2discrete
 
-from shoal.control.observers import wrap
+from shoal.geometry.frames import wrap_angle
 
 
 @dataclass(frozen=True)
@@ -75,7 +75,7 @@ class TargetKF:
             self.kf.F, self.kf.Q = zoh_model(dt, self.cfg)
             self._dt = dt
         self.kf.predict()
-        self.kf.x[2, 0] = wrap(self.kf.x[2, 0])
+        self.kf.x[2, 0] = wrap_angle(self.kf.x[2, 0])
 
     def update(self, pose: np.ndarray, t_rx: float, seq: int | None = None) -> None:
         """Apply one delivered report [x, y, psi] (ignored if `seq` was already applied)."""
@@ -88,9 +88,9 @@ class TargetKF:
             return
         # Wrap the heading residual: shift the measured heading next to the prediction.
         z_col = z.reshape(3, 1).copy()
-        z_col[2, 0] = self.kf.x[2, 0] + wrap(z[2] - self.kf.x[2, 0])
+        z_col[2, 0] = self.kf.x[2, 0] + wrap_angle(z[2] - self.kf.x[2, 0])
         self.kf.update(z_col)
-        self.kf.x[2, 0] = wrap(self.kf.x[2, 0])
+        self.kf.x[2, 0] = wrap_angle(self.kf.x[2, 0])
 
     def estimate(self, t: float) -> TargetEstimate:
         """Current estimate. While fixed, the pose is frozen where it was when reports stopped."""

@@ -18,6 +18,7 @@ from shoal.control.qp import solve_qp
 from shoal.equilibria.functions import Linear
 from shoal.equilibria.generalised_qp import GeneralisedQP, solve_generalised_qp
 from shoal.equilibria.problem import QuadraticProblem
+from shoal.geometry.frames import rot
 
 
 class ControlFailure(RuntimeError):
@@ -138,8 +139,7 @@ class RotatingCLF:
     omega_eps: float = 0.5  # virtual rotation while D ~ 0 (remark after Thm 5.2.1)
 
     def parts(self, x: np.ndarray, theta: float) -> dict[str, np.ndarray | float]:
-        c, s = np.cos(theta), np.sin(theta)
-        R = np.array([[c, -s], [s, c]])
+        R = rot(theta)
         Mq = R.T @ self.H_r @ R
         dM = _S.T @ Mq + Mq @ _S  # d(Q' H Q)/d theta with Q_dot = Q S
         V = 0.5 * x @ Mq @ x

@@ -8,9 +8,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from shoal.control.rk4 import rk4
 from shoal.equilibria.analysis import Analysis  # noqa: E402
 from shoal.equilibria.problem import QuadraticProblem  # noqa: E402
-from shoal.equilibria.simulator import rk4, single_cbf_closed_loop  # noqa: E402
+from shoal.equilibria.simulator import single_cbf_closed_loop  # noqa: E402
 
 
 def _barriers(ax, problem: QuadraticProblem) -> None:

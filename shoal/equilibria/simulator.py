@@ -2,27 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
 from shoal.equilibria.problem import QuadraticProblem
-
-
-def rk4(rhs: Callable[[np.ndarray], np.ndarray], z0: np.ndarray, dt: float, steps: int
-        ) -> np.ndarray:
-    """Fixed-step classical RK4; returns the states at every step (steps + 1 rows)."""
-    out = np.empty((steps + 1,) + np.shape(z0))
-    z = np.array(z0, float)
-    out[0] = z
-    for k in range(steps):
-        k1 = rhs(z)
-        k2 = rhs(z + 0.5 * dt * k1)
-        k3 = rhs(z + 0.5 * dt * k2)
-        k4 = rhs(z + dt * k3)
-        z = z + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        out[k + 1] = z
-    return out
 
 
 def single_cbf_closed_loop(problem: QuadraticProblem, X: np.ndarray) -> np.ndarray:

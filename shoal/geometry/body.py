@@ -8,9 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from shoal.control.pf import rot
 from shoal.errors import ScenarioError
 from shoal.geometry.ellipse import Ellipse, check_body_axes
+from shoal.geometry.frames import rot
 
 
 @dataclass(frozen=True)

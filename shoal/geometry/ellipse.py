@@ -18,7 +18,7 @@ import numpy as np
 from scipy.linalg import lapack
 from scipy.optimize import minimize_scalar
 
-from shoal.control.pf import rot
+from shoal.geometry.frames import rot
 
 
 def ellipse_matrix(angle: float, axes: np.ndarray) -> np.ndarray:

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 from shoal.errors import ScenarioError, ShoalError
+from shoal.geometry.frames import wrap_angle
 
 WGS84_A = 6378137.0  # semi-major axis, m
 WGS84_E2 = 6.69437999014e-3  # first eccentricity squared
@@ -98,13 +99,9 @@ def ned_from_local(x: float, y: float) -> tuple[float, float]:
     return y, x
 
 
-def wrap_pi(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def yaw_ned(psi: float) -> float:
     """MAVLink yaw (from North, clockwise, rad in [-pi, pi)) of a heading psi from East CCW."""
-    return wrap_pi(math.pi / 2.0 - psi)
+    return wrap_angle(math.pi / 2.0 - psi)
 
 
 def heading_cdeg(psi: float) -> int:

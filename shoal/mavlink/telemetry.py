@@ -13,13 +13,13 @@ from dataclasses import dataclass
 from pymavlink import mavutil
 
 from proto import Command, Diagnostics, Message, PathInfo, TargetState, VehicleState
+from shoal.geometry.frames import wrap_angle
 from shoal.mavlink.geo import (
     Origin,
     geodetic_from_local,
     heading_cdeg,
     ned_from_local,
     velocity_en,
-    wrap_pi,
     yaw_ned,
 )
 from shoal.mavlink.systems import System
@@ -57,7 +57,7 @@ def update(track: Track, msg: Message, now: float) -> None:
         track.pose, track.vel, track.t, track.wall = list(msg.pose), list(msg.vel), msg.t, now
     elif isinstance(msg, TargetState):
         if track.pose is not None and msg.t > track.t:
-            track.yaw_rate = -wrap_pi(msg.pose[2] - track.pose[2]) / (msg.t - track.t)
+            track.yaw_rate = -wrap_angle(msg.pose[2] - track.pose[2]) / (msg.t - track.t)
             dt = msg.t - track.t
             track.vel = [(msg.pose[0] - track.pose[0]) / dt, (msg.pose[1] - track.pose[1]) / dt]
         track.pose, track.t, track.wall = list(msg.pose), msg.t, now

@@ -1,4 +1,4 @@
-"""Deadlock detection and crossing order from time series (issue 8, thesis sec. 4.3.5).
+"""Deadlock detection and crossing order from time series (thesis sec. 4.3.5).
 
 Pure functions on numpy arrays; the summary code reads the recording and calls them.
 
@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-DEADLOCK_SPEED_RATIO = 0.05  # of v_d (issue 8)
-DEADLOCK_MIN_DURATION_S = 2.0  # s (issue 8)
+DEADLOCK_SPEED_RATIO = 0.05  # of v_d (docs/cpf.md)
+DEADLOCK_MIN_DURATION_S = 2.0  # s (docs/cpf.md)
 
 
 def detect_deadlock(t: np.ndarray, path_speed: Mapping[int, np.ndarray], v_d: float,

@@ -1,4 +1,4 @@
-"""MPF comparison metrics (issue 7): pure functions of sampled time series.
+"""MPF comparison metrics (thesis sec. 3.5): pure functions of sampled time series.
 
 All take sample times `t` (s, increasing) and a start time `t0` that ends the transient; only
 samples with t >= t0 count.

@@ -1,4 +1,4 @@
-"""summary.json keys of safe cooperative path following (issue 8, thesis sec. 4.3; docs/summary.md).
+"""summary.json keys of safe cooperative path following (thesis sec. 4.3; docs/summary.md).
 
 Present only when some vehicle runs the "cpf" controller. Read from world.npz (vehicle
 positions at the control ticks), agent-<id>.npz (gamma, gamma_dot) and the supervisor's and

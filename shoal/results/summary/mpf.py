@@ -1,4 +1,4 @@
-"""summary.json keys of (cooperative) moving path following (issue 7, thesis ch. 3;
+"""summary.json keys of (cooperative) moving path following (thesis ch. 3;
 docs/summary.md).
 
 Per vehicle running an MPF controller ("nominal", "fosm", "fosm-do"): steady MPF error,

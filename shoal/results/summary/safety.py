@@ -1,4 +1,4 @@
-"""summary.json sections of the safety issue (thesis 4.1-4.2): `safety` and `goals`.
+"""summary.json sections of safety-critical navigation (thesis 4.1-4.2): `safety` and `goals`.
 Keys: docs/summary.md."""
 
 from __future__ import annotations
