@@ -14,7 +14,6 @@ out).
 
 from __future__ import annotations
 
-import heapq
 import math
 from typing import Any
 
@@ -22,6 +21,8 @@ import numpy as np
 
 from agents.controller import ControlOutput, Neighbour, Observation, QPReport, TargetReport
 from agents.controllers import make_controller
+from agents.gates import LockstepGates
+from agents.links import LinkEmulation
 from proto import (
     Clock,
     Command,
@@ -34,7 +35,7 @@ from proto import (
     VehicleState,
 )
 from shoal.control.resync import closest_gamma, consensus_gamma
-from shoal.net import LinkModel, links_from_scenario
+from shoal.net import links_from_scenario
 from shoal.runtime.node import Node, SeriesLog
 from supervisor.priority import desired_priorities
 
@@ -58,11 +59,7 @@ class Agent:
         self.path_period = 1.0 / sc["network"]["path_rate"]
         self.next_path_t = 0.0
         self.path_seq = 0
-        self.link_cfg = links_from_scenario(sc)
-        self.seed = int(sc["run"]["seed"])
-        self.links: dict[str, LinkModel] = {}
-        self.pending: list[tuple[float, int, str, Any]] = []  # (release t, seq, kind, msg)
-        self._pending_seq = 0
+        self.links = LinkEmulation(links_from_scenario(sc), int(sc["run"]["seed"]))
         self.neighbours: dict[int, Neighbour] = {}
         self.target: TargetReport | None = None
         self.new_target = False
@@ -72,15 +69,10 @@ class Agent:
         self.pose = np.array(self.vehicle["start"], float)
         self.state: VehicleState | None = None  # the pending tick, not yet answered
         self.recorder_up = False
-        self.tokens_seen: set[int] = set()  # agents whose liveliness token reached this one
-        self.path_heard: dict[int, float] = {}  # neighbour id -> send time of its latest PathInfo
-        # the world starts tick 0 only once every agent is up, so a first incarnation knows
-        # them all alive (its own token view may lag the world's); a restarted agent learns
-        # from the tokens, since a dead neighbour has none to tell it
-        self.live_agents: set[int] = (set() if node.incarnation else
-                                      {v["id"] for v in sc["vehicles"]})
         # the neighbours whose PathInfo the controller uses (None: all)
         self.path_sources: set[int] | None = getattr(self.controller, "path_sources", None)
+        self.gates = LockstepGates(vid, [v["id"] for v in sc["vehicles"]], self.dt,
+                                   self.path_period, self.path_sources, node.incarnation == 0)
         self.lockstep = sc["run"]["mode"] == "lockstep"
         self.priority_order = bool(sc["network"]["priority_order"])
         self.desired_priority = desired_priorities(sc)
@@ -95,70 +87,31 @@ class Agent:
         # a restarted agent re-initialises its path variable (docs/faults.md)
         self.resync_pending = node.incarnation > 0 and self.controller.resync
 
-    def link(self, name: str) -> LinkModel:
-        model = self.links.get(name)
-        if model is None:
-            model = self.links[name] = LinkModel(self.link_cfg, self.seed, name)
-        return model
-
     # --- callbacks ---
     def on_path(self, key: str, msg: PathInfo) -> None:
         if msg.id == self.vid:
             return
-        self.path_heard[msg.id] = max(msg.t, self.path_heard.get(msg.id, -1.0))
+        self.gates.heard(msg.id, msg.t)
         if msg.extra.get("resync", 0.0) > 0.5:
             return  # a restarted neighbour still waiting for its gamma: nothing to use yet
-        t_rx = self.link(f"vehicle{msg.id}->vehicle{self.vid}").deliver(
-            msg.t, self.pose[:2], np.asarray(msg.pose[:2]))
+        t_rx = self.links.deliver(f"vehicle{msg.id}->vehicle{self.vid}", msg.t, self.pose[:2],
+                                  np.asarray(msg.pose[:2]))
         if t_rx is not None:  # sent during tick k: usable from tick k+1 on, never racing k,
             # except from a higher-priority vehicle in priority order (it decided first)
             first = self.priority_order and self._priority(msg.id) > self._priority(self.vid)
-            self._queue(max(t_rx, msg.t + (0.0 if first else self.dt)), "path", msg)
+            self.links.queue(max(t_rx, msg.t + (0.0 if first else self.dt)), "path", msg)
 
     def _priority(self, vid: int) -> int:
         return self.priorities.get(vid, self.desired_priority.get(vid, vid))
 
-    def _higher_priority_ready(self, t: float) -> bool:
-        """network.priority_order (lockstep): decide after every live higher-priority
-        neighbour has published its PathInfo of this tick, so its current rate and command
-        are used instead of last tick's (bounded wait; a cycle of differing priority vectors
-        only costs PATH_WAIT_S)."""
-        mine = self._priority(self.vid)
-        return all(self.path_heard.get(j, -1.0) >= t - 1e-6 for j in self.live_agents
-                   if j != self.vid and self._priority(j) > mine)
-
     def on_agent_alive(self, key: str, up: bool) -> None:
-        vid = int(key.rsplit("/", 1)[1])
-        (self.live_agents.add if up else self.live_agents.discard)(vid)
-        if up:
-            self.tokens_seen.add(vid)
-
-    def peers_reachable(self) -> bool:
-        """Every vehicle whose PathInfo this controller uses has been heard alive, i.e. the
-        links to them exist, so their first PathInfo cannot be lost to a mesh still forming
-        (the world starts on its own view of the tokens)."""
-        ids = {v["id"] for v in self.node.scenario["vehicles"]} - {self.vid}
-        sources = ids if self.path_sources is None else set(self.path_sources) & ids
-        return sources <= self.tokens_seen
-
-    def _neighbour_paths_ready(self, t: float) -> bool:
-        """Lockstep: if the previous tick was a PathInfo tick, every live neighbour's PathInfo
-        of that tick must be here, so deliveries do not depend on thread timing. Loss is
-        decided afterwards by the link model, as if on the air."""
-        t_prev = t - self.dt
-        if t_prev < -1e-9:
-            return True
-        k = round(t_prev / self.path_period)
-        if abs(k * self.path_period - t_prev) > 1e-6:
-            return True
-        return all(self.path_heard.get(j, -1.0) >= t_prev - 1e-6 for j in self.live_agents
-                   if j != self.vid and (self.path_sources is None or j in self.path_sources))
+        self.gates.agent_alive(int(key.rsplit("/", 1)[1]), up)
 
     def on_target(self, msg: TargetState) -> None:
-        t_rx = self.link(f"target{msg.id}->vehicle{self.vid}").deliver(
-            msg.t, self.pose[:2], np.asarray(msg.pose[:2]))
+        t_rx = self.links.deliver(f"target{msg.id}->vehicle{self.vid}", msg.t, self.pose[:2],
+                                  np.asarray(msg.pose[:2]))
         if t_rx is not None:
-            self._queue(t_rx, "target", msg)
+            self.links.queue(t_rx, "target", msg)
 
     def on_obstacles(self, msg: Obstacles) -> None:
         corners = np.asarray(msg.corners, float).reshape(-1, 4, 2)
@@ -219,13 +172,8 @@ class Agent:
             t=self.t, level="warning", source=f"agent-{self.vid}",
             text=f"supervisor lost; keeping priorities {self.priorities}"))
 
-    def _queue(self, t_rx: float, kind: str, msg: Any) -> None:
-        self._pending_seq += 1
-        heapq.heappush(self.pending, (t_rx, self._pending_seq, kind, msg))
-
     def _deliver_due(self, t: float) -> None:
-        while self.pending and self.pending[0][0] <= t + 1e-9:
-            t_rx, _, kind, msg = heapq.heappop(self.pending)
+        for t_rx, kind, msg in self.links.due(t):
             if kind == "path":
                 old = self.neighbours.get(msg.id)
                 if old is None or msg.t >= old.t:
@@ -239,8 +187,8 @@ class Agent:
                     self.new_target = True
 
     def _inputs_ready(self, msg: VehicleState) -> bool:
-        return self._neighbour_paths_ready(msg.t) \
-            and (not self.priority_order or self._higher_priority_ready(msg.t))
+        return self.gates.neighbour_paths_ready(msg.t) and (
+            not self.priority_order or self.gates.higher_priority_ready(msg.t, self._priority))
 
     def run(self) -> None:
         """receive -> observe -> step -> emit, until the stop flag."""
@@ -249,9 +197,9 @@ class Agent:
             msg = self.state
             if self.lockstep and not run_until(lambda m=msg: self._inputs_ready(m), PATH_WAIT_S) \
                     and not self.node.stop.is_set():
-                for name, ok in (("paths", self._neighbour_paths_ready(msg.t)),
+                for name, ok in (("paths", self.gates.neighbour_paths_ready(msg.t)),
                                  ("priority", not self.priority_order
-                                  or self._higher_priority_ready(msg.t))):
+                                  or self.gates.higher_priority_ready(msg.t, self._priority))):
                     self.node.wait_timeouts[name] += not ok
             if self.node.stop.is_set():
                 return
@@ -354,8 +302,8 @@ class Agent:
                         fallback=float(fallback), **{f"v_{k}": v for k, v in values.items()})
 
     def outputs(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        links = {name: m.counters() for name, m in sorted(self.links.items())}
-        return self.log.arrays(), {"links": links, "supervisor_lost_s": self.supervisor_lost_s}
+        return self.log.arrays(), {"links": self.links.counters(),
+                                   "supervisor_lost_s": self.supervisor_lost_s}
 
 
 def subscribe(node: Node, agent: Agent) -> None:
@@ -379,7 +327,7 @@ def main(node: Node, vid: int) -> int:
     if not node.run_until(lambda: agent.recorder_up, PEERS_WAIT_S) and not node.stop.is_set():
         node.wait_timeouts["recorder"] += 1  # announce anyway: the world decides
     node.announce((node.keys.cmd(vid), node.keys.path(vid)))
-    if node.incarnation == 0 and not node.run_until(agent.peers_reachable, PEERS_WAIT_S) \
+    if node.incarnation == 0 and not node.run_until(agent.gates.peers_reachable, PEERS_WAIT_S) \
             and not node.stop.is_set():
         node.wait_timeouts["peers"] += 1  # go on: the path waits are bounded and counted
     agent.run()

@@ -14,8 +14,9 @@ next Clock went out (`bookkeeping`), while the agents compute (lockstep), or onc
 commands are in (realtime: the agents' steps get the cores first); the tick does not wait for
 them. A progress Clock (no measurements) goes to the launcher at most every PROGRESS_S.
 
-Failsafe for a vehicle whose commands stop: hold its last command for world.failsafe_hold_s of
-sim time, then command zero (stop). Every failsafe start is reported as an Event.
+The true state and its integration live in `simworld.state.TrueState`; the failsafe (hold a
+silent vehicle's last command for world.failsafe_hold_s of sim time, then stop; every start is
+reported as an Event) in `simworld.failsafe.Failsafe`; deadlines in `simworld.deadline`.
 
 FleetControl "pause" holds the loop before the next tick: the Clock of the last tick is
 re-published with paused=True every PAUSED_CLOCK_S of wall time; "resume" continues (realtime
@@ -50,9 +51,9 @@ from proto import (
 )
 from shoal.runtime.node import Node, SeriesLog
 from simworld.deadline import DeadlineStats
-from simworld.dynamics import FleetModel, GaussMarkovGust
+from simworld.failsafe import Failsafe
 from simworld.perception import detect_from_scenario, obstacle_poses, obstacles_from_scenario
-from simworld.target import target_from_table
+from simworld.state import TrueState
 
 STARTUP_TIMEOUT_S = 60.0
 PAUSED_CLOCK_S = 0.5  # wall period of the paused=True Clock while the fleet is paused
@@ -63,36 +64,14 @@ class World:
     def __init__(self, node: Node, wait_for: list[str]) -> None:
         self.node, sc = node, node.scenario
         self.run, w = sc["run"], sc["world"]
-        self.ids = [v["id"] for v in sc["vehicles"]]
+        self.state = TrueState(sc)
+        self.ids, self.n = self.state.ids, self.state.n
         self.index = {vid: i for i, vid in enumerate(self.ids)}
-        self.targets = [target_from_table(t, f"targets[{i}]") for i, t in enumerate(sc["targets"])]
-        self.target_ids = [int(t.get("id", i + 1)) for i, t in enumerate(sc["targets"])]
         self.report_period = [1.0 / float(t.get("report_rate", 1.0)) for t in sc["targets"]]
-        n, m = len(self.ids), len(self.targets)
-        self.n = n
-        starts = [v["start"] for v in sc["vehicles"]] + [
-            list(t["start"]) + [0.0] * (3 - len(t["start"])) for t in sc["targets"]]
-        self.x = np.zeros((n + m, 5))
-        self.x[:, :3] = np.asarray(starts, float).reshape(n + m, 3)
-        integ = np.array([v["model"] == "integrator" for v in sc["vehicles"]] + [False] * m)
-        self.model = FleetModel(integ, w["v_min"], w["v_max"], w["omega_max"], w["u_max"],
-                                w["autopilot_tau"])
-        self.rng = np.random.default_rng(int(self.run["seed"]))
-        self.gust = GaussMarkovGust(w["gust_sigma"], w["gust_tau"], self.rng)
-        self.current = np.asarray(w["current"], float)
-        self.gusts = np.zeros((n, 2))
-        self.d_v = np.zeros((n + m, 2))  # current (+ gusts) on vehicles; targets are not drifted
-        self.d_v[:n] = self.current
-        self.d_omega = np.zeros(n + m)
-        self.d_omega[:n] = w["angular_disturbance"]
         self.dt = 1.0 / self.run["control_rate"]
         self.substeps = int(round(self.run["physics_rate"] / self.run["control_rate"]))
         self.ticks = int(round(self.run["duration"] * self.run["control_rate"]))
-        self.u = np.zeros((n + m, 2))
-        self.last_cmd_t = np.zeros(n)
-        self.failsafe = np.zeros(n, bool)
-        self.failsafe_ticks = np.zeros(n, int)
-        self.failsafe_events = 0
+        self.failsafe = Failsafe(self.ids, w["failsafe_hold_s"])
         self.late_commands = 0
         self.obstacles = obstacles_from_scenario(sc)
         self.sensor_range = float(sc["safety"]["sensor_range"])
@@ -102,7 +81,7 @@ class World:
 
             self.monitor = SafetyMonitor(sc)
         self.min_sep = np.inf
-        self._pair_i, self._pair_j = np.triu_indices(n, 1)
+        self._pair_i, self._pair_j = np.triu_indices(self.n, 1)
         self.wait_for = wait_for
         self.alive: set[str] = set()
         self.tick = -1
@@ -112,11 +91,7 @@ class World:
         self.deadline = DeadlineStats(self.ids, self.ticks, self.dt)
         self.paused = False
         self.log = SeriesLog()
-        self.unresponsive: set[int] = set()
         self.timeouts = 0
-        self.down: set[int] = set()  # agents whose token vanished
-        self.rejoining: dict[int, float] = {}  # vid -> sim t its token came back
-        self.rejoins: list[dict[str, Any]] = []
         # the tick's TickRecord: its Clock and every Command received since the last record
         self.record_keys: list[str] = []
         self.record_payloads: list[bytes] = []
@@ -131,7 +106,7 @@ class World:
         i = self.index.get(msg.id)
         if i is None:
             return
-        self.unresponsive.discard(msg.id)  # it answers again: wait for it again
+        self.failsafe.answered(msg.id)
         arrived = self.node.received_at  # on the Zenoh thread, not when handled here
         if msg.tick != self.tick or arrived > self.tick_deadline:
             self.late_commands += 1
@@ -144,13 +119,7 @@ class World:
         (self.alive.add if up else self.alive.discard)(role_id)
         role, _, ident = role_id.partition("/")
         if role == "agent" and ident.isdigit() and int(ident) in self.index:
-            vid = int(ident)
-            if not up:
-                self.down.add(vid)
-            elif vid in self.down:
-                self.down.discard(vid)
-                self.unresponsive.discard(vid)
-                self.rejoining[vid] = max(self.tick, 0) * self.dt
+            self.failsafe.agent_alive(int(ident), up, max(self.tick, 0) * self.dt)
 
     def on_control(self, key: str, msg: FleetControl) -> None:
         if msg.action == "pause":
@@ -163,7 +132,7 @@ class World:
 
     def _live_agents(self) -> set[int]:
         return {vid for vid in self.ids
-                if f"agent/{vid}" in self.alive and vid not in self.unresponsive}
+                if f"agent/{vid}" in self.alive and vid not in self.failsafe.unresponsive}
 
     def _all_in(self) -> bool:
         return self._live_agents() <= set(self.cmds)
@@ -182,25 +151,17 @@ class World:
             return False
         return True
 
-    def measured(self, i: int) -> tuple[list[float], list[float]]:
-        w = self.node.scenario["world"]
-        pose = self.x[i, :3].copy()
-        if w["noise_position"] > 0:
-            pose[:2] += self.rng.normal(0, w["noise_position"], 2)
-        if w["noise_heading"] > 0:
-            pose[2] += self.rng.normal(0, w["noise_heading"])
-        return pose.tolist(), self.x[i, 3:5].tolist()
-
     def publish_tick(self, k: int, t: float) -> None:
         """One Clock for tick k with every vehicle's measured state, the target reports due
         and each vehicle's detections (one put: the measurements cannot overtake each other)."""
-        targets = [TargetState(id=tid, t=t, pose=self.x[self.n + j, :3].tolist(), seq=k)
-                   for j, (tid, period) in enumerate(zip(self.target_ids, self.report_period,
+        x = self.state.x
+        targets = [TargetState(id=tid, t=t, pose=x[self.n + j, :3].tolist(), seq=k)
+                   for j, (tid, period) in enumerate(zip(self.state.target_ids, self.report_period,
                                                          strict=True))
                    if k % max(1, int(round(period / self.dt))) == 0]
         detections = []
         if self.obstacles:
-            seen = detect_from_scenario(self.obstacles, self.x[:self.n, :3], t, self.sensor_range)
+            seen = detect_from_scenario(self.obstacles, x[:self.n, :3], t, self.sensor_range)
             for vid, det in zip(self.ids, seen, strict=True):
                 if det:
                     corners = [c.tolist() for oid in sorted(det) for c in det[oid]]
@@ -208,7 +169,7 @@ class World:
                                                 observer=vid))
         states = []
         for i, vid in enumerate(self.ids):
-            pose, vel = self.measured(i)
+            pose, vel = self.state.measured(i)
             states.append(VehicleState(id=vid, tick=k, t=t, pose=pose, vel=vel))
         self.tick_wall = time.monotonic()
         self.publish_clock(Clock(tick=k, t=t, dt=self.dt, paused=self.paused, states=states,
@@ -237,41 +198,16 @@ class World:
             self.record_keys, self.record_payloads = [], []
 
     def apply_commands(self, t: float) -> None:
-        hold = self.node.scenario["world"]["failsafe_hold_s"]
         self.deadline.applied(self.tick, np.array([vid in self.cmds for vid in self.ids]))
-        for i, vid in enumerate(self.ids):
-            cmd = self.cmds.get(vid)
-            if cmd is not None:
-                self.u[i] = cmd.u
-                self.last_cmd_t[i] = t
-                if vid in self.rejoining:
-                    self.rejoins.append({"id": vid, "t_alive": self.rejoining.pop(vid),
-                                         "t_applied": t})
-                self.failsafe[i] = False
-                continue
-            if not self.failsafe[i]:
-                self.failsafe[i] = True
-                self.failsafe_events += 1
-                self.event("warning", f"vehicle {vid}: no command for tick {self.tick}; "
-                           f"failsafe (hold {hold:g} s, then stop)")
-            self.failsafe_ticks[i] += 1
-            if t - self.last_cmd_t[i] >= hold:
-                self.u[i] = 0.0
-        for j, target in enumerate(self.targets):
-            self.u[self.n + j] = target.command(self.x[self.n + j, :3])
+        for vid in self.failsafe.apply(self.cmds, self.state.u, t):
+            self.event("warning", f"vehicle {vid}: no command for tick {self.tick}; "
+                       f"failsafe (hold {self.failsafe.hold_s:g} s, then stop)")
+        self.state.steer_targets()
 
     def integrate(self, t: float) -> None:
-        """One control period of RK4 substeps; each substep's true poses wait in
-        `self.to_check` for the safety check, which runs once the next Clock is out."""
-        h = self.dt / self.substeps
-        u_sat = self.model.saturate(self.u)
-        d_v, d_omega = self.d_v, self.d_omega
-        for s in range(self.substeps):
-            if self.gust.sigma > 0:
-                self.gusts = self.gust.step(self.gusts, h)
-                d_v[:self.n] = self.current + self.gusts
-            self.x = self.model.step(self.x, u_sat, d_v, d_omega, h)
-            self.to_check.append((t + (s + 1) * h, self.x[:self.n, :3].copy()))
+        """One control period; each substep's true poses wait in `self.to_check` for the
+        safety check, which runs once the next Clock is out."""
+        self.to_check += self.state.integrate(t, self.dt, self.substeps)
 
     def bookkeeping(self) -> None:
         """What the next tick does not wait for, done while the agents compute it: the
@@ -309,8 +245,8 @@ class World:
             if realtime and time.monotonic() - (wall0 + k * self.dt) > self.dt:
                 self.deadline.overruns += 1  # the world itself is a period behind the wall
             self.publish_tick(k, t)
-            self.log.append(t=t, pose=self.x[:, :3].ravel().copy(),
-                            vel=self.x[:, 3:5].ravel().copy())
+            self.log.append(t=t, pose=self.state.x[:, :3].ravel().copy(),
+                            vel=self.state.x[:, 3:5].ravel().copy())
             if not realtime:  # lockstep: while the agents compute (nothing else to wait for)
                 self.bookkeeping()
             if k == self.ticks and realtime:
@@ -326,7 +262,7 @@ class World:
             elif not run_until(self._all_in, timeout) and not stop.is_set():
                 self.timeouts += 1
                 self.node.wait_timeouts["commands"] += 1
-                self.unresponsive |= self._live_agents() - set(self.cmds)
+                self.failsafe.unresponsive |= self._live_agents() - set(self.cmds)
             self.close_record(k, t)
             if k == self.ticks or stop.is_set():  # the last tick is answered (and
                 break  # logged) too, not integrated; a stop request is not a silent vehicle
@@ -355,17 +291,17 @@ class World:
     def outputs(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         series = self.log.arrays()
         extra = {
-            "vehicle_ids": self.ids, "target_ids": self.target_ids,
+            "vehicle_ids": self.ids, "target_ids": self.state.target_ids,
             "sim_time_s": float(series["t"][-1]) if len(series.get("t", [])) else 0.0,
             "min_separation_m": None if self.n < 2 or not np.isfinite(self.min_sep)
             else self.min_sep,
-            "failsafe_events": self.failsafe_events,
-            "failsafe_ticks": dict(zip(map(str, self.ids), self.failsafe_ticks.tolist(),
+            "failsafe_events": self.failsafe.events,
+            "failsafe_ticks": dict(zip(map(str, self.ids), self.failsafe.ticks.tolist(),
                                        strict=True)),
             "late_commands": self.late_commands,
             "lockstep_timeouts": self.timeouts,
             "deadline": self.deadline.summary(),
-            "rejoins": self.rejoins,
+            "rejoins": self.failsafe.rejoins,
             "loop_wall_s": getattr(self, "loop_wall_s", 0.0),
             "safety": self.monitor.summary() if self.monitor is not None else None,
         }
