@@ -8,7 +8,7 @@ Controllers are built by `agents.controllers.make_controller` from the resolved 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -88,34 +88,3 @@ class Controller(Protocol):
     resync: bool
 
     def step(self, obs: Observation) -> ControlOutput: ...
-
-
-def param(params: dict[str, Any], name: str, default: Any, key: str) -> Any:
-    """Read a controller parameter, checking it has the default's type/shape."""
-    from shoal.errors import ScenarioError
-
-    if name not in params:
-        return default
-    val = params[name]
-    if isinstance(default, bool):
-        if not isinstance(val, bool):
-            raise ScenarioError(f"{key}.{name}", "expected true or false")
-        return val
-    if isinstance(default, (int, float)):
-        if isinstance(val, bool) or not isinstance(val, (int, float)) or not np.isfinite(val):
-            raise ScenarioError(f"{key}.{name}", f"expected a number, got {val!r}")
-        return float(val)
-    if isinstance(default, (list, tuple, np.ndarray)):
-        arr = np.asarray(val, dtype=float) if _is_numeric_list(val) else None
-        if arr is None or arr.shape != np.shape(default) or not np.all(np.isfinite(arr)):
-            raise ScenarioError(f"{key}.{name}", f"expected numbers of shape {np.shape(default)}")
-        return arr
-    return val
-
-
-def _is_numeric_list(val: Any) -> bool:
-    try:
-        np.asarray(val, dtype=float)
-        return True
-    except (TypeError, ValueError):
-        return False

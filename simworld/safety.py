@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 from scipy.interpolate import BSpline, insert
 
+from shoal.defaults import setting
 from shoal.geometry.body import vehicle_body
 from shoal.geometry.ellipse import Ellipse, box_corners, clearance, fit_to_box, pair_barrier
 from shoal.geometry.frames import wrap_angle
@@ -118,7 +119,7 @@ class SafetyMonitor:
         self.offsets = np.array([b.offset for b in self.bodies], float)
         self.pairs = np.triu_indices(n, 1)
         self.obstacles = obstacles_from_scenario(scenario)
-        self.ratio = float(scenario.get("safety", {}).get("obstacle_axis_ratio", 0.6))
+        self.ratio = float(setting(scenario, "safety.obstacle_axis_ratio"))
         self.lanes = lanes_from_scenario(scenario)
         self.lane_ids = list(self.lanes)
         hulls = [lane_hulls(c) for c in self.lanes.values()]

@@ -21,6 +21,7 @@ CONTROLLERS: dict[str, str] = {
     "safety_filter": "agents.controllers.safety_filter:SafetyFilter",
     "clf_cbf": "agents.controllers.clf_cbf:ClfCbfPathFollowing",
 }
+MPF_CONTROLLERS = ("nominal", "fosm", "fosm-do")  # chapter 3's, compared by `shoal compare`
 
 
 def make_controller(vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> Controller:
@@ -31,10 +32,3 @@ def make_controller(vehicle: dict[str, Any], scenario: dict[str, Any], key: str)
         raise ScenarioError(f"{key}.controller", f"unknown controller {name!r} (one of {known})")
     module, cls = CONTROLLERS[name].split(":")
     return getattr(importlib.import_module(module), cls)(vehicle, scenario, key)
-
-
-def controller_params(vehicle: dict[str, Any], scenario: dict[str, Any]) -> dict[str, Any]:
-    """[controller] defaults overridden by the vehicle's own `params` table."""
-    merged = dict(scenario.get("controller", {}))
-    merged.update(vehicle.get("params", {}))
-    return merged

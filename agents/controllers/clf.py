@@ -12,12 +12,13 @@ Goal: the vehicle's `goals[0]`, the CLF centre. Parameters (controller/params): 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from agents.controller import ControlOutput, Observation, QPReport, param
-from agents.controllers import controller_params
+from agents.controller import ControlOutput, Observation, QPReport
+from agents.params import controller_params, from_scenario, param, read_params, spec_field
 from shoal.equilibria.cache import cached_compatible_hessian
 from shoal.equilibria.controllers import AdaptiveCLF, ControlFailure, RotatingCLF
 from shoal.equilibria.generalised_qp import solve_generalised_qp
@@ -28,13 +29,29 @@ from shoal.geometry.ellipse import ellipse_matrix
 OBSTACLE_KEYS = {"center", "axes", "angle"}
 
 
-def _problem(vehicle: dict[str, Any], key: str, p: dict[str, Any]) -> QuadraticProblem:
+@dataclass(frozen=True)
+class ClfParams:
+    """Parameters of "clf_nominal", "clf_adaptive" and "clf_rotating" (docs/equilibria.md);
+    `obstacles` ({center, axes, angle} tables) is read by `_problem`."""
+
+    clf_hessian: np.ndarray = spec_field([[1.0, 0.0], [0.0, 1.0]])  # H of V (5.115)
+    p: float = spec_field(1.0)  # weight of the CLF relaxation in the QP (5.1)
+    alpha: float = spec_field(1.0)  # CLF decay rate (5.1)
+    beta: float = spec_field(1.0)  # class-K gain of every CBF row (5.1)
+    u_max: float = from_scenario("world.u_max")
+    kappa: float = spec_field(5.0)  # adaptive CLF gain (5.131)
+    p1: float = spec_field(5.0)  # rotating CLF gains (5.108)-(5.113)
+    p2: float = spec_field(5.0)
+    eps: float = spec_field(0.1)
+
+
+def _problem(vehicle: dict[str, Any], key: str, obstacles: Any, p: ClfParams
+             ) -> QuadraticProblem:
     goals = vehicle.get("goals")
     if not isinstance(goals, list) or not goals:
         raise ScenarioError(f"{key}.goals", "the CLF controllers need goals = [[x, y]]")
     goal = np.asarray(param({"g": goals[0]}, "g", [0.0, 0.0], f"{key}.goals"), float)
     pk = f"{key}.params"
-    obstacles = p.get("obstacles", [])
     if not isinstance(obstacles, list):
         raise ScenarioError(f"{pk}.obstacles", "expected a list of {center, axes, angle} tables")
     hs, cs = [], []
@@ -53,13 +70,11 @@ def _problem(vehicle: dict[str, Any], key: str, p: dict[str, Any]) -> QuadraticP
             raise ScenarioError(f"{ok}.axes", "must be > 0")
         hs.append(ellipse_matrix(param(ob, "angle", 0.0, ok), axes))
         cs.append(center)
-    H = np.asarray(param(p, "clf_hessian", [[1.0, 0.0], [0.0, 1.0]], f"{key}.params"), float)
+    H = p.clf_hessian
     if not np.allclose(H, H.T) or np.min(np.linalg.eigvalsh(H)) <= 0:
         raise ScenarioError(f"{key}.params.clf_hessian", "must be symmetric positive definite")
-    beta = param(p, "beta", 1.0, pk)
     return QuadraticProblem("driftless", np.zeros((2, 2)), np.eye(2), H, goal, tuple(hs),
-                            tuple(cs), param(p, "p", 1.0, pk), param(p, "alpha", 1.0, pk),
-                            (beta,) * len(hs))
+                            tuple(cs), p.p, p.alpha, (p.beta,) * len(hs))
 
 
 class _Base:
@@ -69,11 +84,10 @@ class _Base:
     path_sources: frozenset[int] | None = frozenset()
 
     def __init__(self, vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> None:
-        p = controller_params(vehicle, scenario)
-        self.problem = _problem(vehicle, key, p)
-        world = scenario.get("world", {})
-        self.u_max = param(p, "u_max", float(world.get("u_max", 5.0)), f"{key}.params")
-        self.params = p
+        self.params = read_params(ClfParams, vehicle, scenario, key)
+        obstacles = controller_params(vehicle, scenario).get("obstacles", [])
+        self.problem = _problem(vehicle, key, obstacles, self.params)
+        self.u_max = self.params.u_max
         self.key = key
 
     def _out(self, u: np.ndarray | None, x: np.ndarray, status: str, solve_us: float = 0.0,
@@ -112,7 +126,7 @@ class ClfAdaptive(_Base):
         super().__init__(vehicle, scenario, key)
         pr = self.problem
         Hs = tuple(cached_compatible_hessian(pr, i) for i in range(len(pr.cbf_hessians)))
-        self.law = AdaptiveCLF(pr, Hs, param(self.params, "kappa", 5.0, f"{key}.params"))
+        self.law = AdaptiveCLF(pr, Hs, self.params.kappa)
         self.z: np.ndarray | None = None
 
     def step(self, obs: Observation) -> ControlOutput:
@@ -142,11 +156,10 @@ class ClfRotating(_Base):
                                                         pr.cbf_hessians[0][0, 0] * np.eye(2)):
             raise ScenarioError(f"{key}.params.obstacles",
                                 "clf_rotating needs exactly one circular obstacle")
-        pk = f"{key}.params"
+        ps = self.params
         self.law = RotatingCLF(pr.clf_hessian, pr.cbf_centers[0] - pr.clf_center,
-                               1.0 / np.sqrt(pr.cbf_hessians[0][0, 0]), param(self.params, "p1",
-                               5.0, pk), param(self.params, "p2", 5.0, pk), pr.alpha, pr.beta(0),
-                               param(self.params, "eps", 0.1, pk))
+                               1.0 / np.sqrt(pr.cbf_hessians[0][0, 0]), ps.p1, ps.p2, pr.alpha,
+                               pr.beta(0), ps.eps)
         self.theta = 0.0
 
     def step(self, obs: Observation) -> ControlOutput:

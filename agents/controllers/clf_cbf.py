@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.controller import ControlOutput, Neighbour, Observation, QPReport, param
-from agents.controllers import controller_params
+from agents.controller import ControlOutput, Neighbour, Observation, QPReport
+from agents.params import controller_params, param
 from shoal.control.cbf import clf_cbf_qp, clf_row, lane_rows, stale_vehicle_rows, vehicle_rows
 from shoal.control.pf import offset_point
 from shoal.control.sampled_margin import margins_for_scenario

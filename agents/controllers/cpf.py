@@ -35,8 +35,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.controller import ControlOutput, Neighbour, Observation, QPReport, param
-from agents.controllers import controller_params
+from agents.controller import ControlOutput, Neighbour, Observation, QPReport
+from agents.params import controller_params, param
 from shoal.control.cpf import (
     CpfGains,
     CpfSolution,

@@ -9,12 +9,21 @@ turning override and the actuator saturation of sec. 3.3. Parameters: docs/mpf.m
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from agents.controller import ControlOutput, Observation, param
-from agents.controllers import controller_params
+from agents.controller import ControlOutput, Observation
+from agents.params import (
+    controller_params,
+    from_scenario,
+    non_negative,
+    positive,
+    read_params,
+    same_as,
+    spec_field,
+)
 from shoal.control.cmpf import (
     consensus_from_messages,
     error_correction_xy,
@@ -36,6 +45,33 @@ from shoal.errors import ScenarioError
 from shoal.geometry.paths import path_from_table
 
 
+@dataclass(frozen=True)
+class MpfParams:
+    """Parameters of "nominal", "fosm" and "fosm-do" (docs/mpf.md, docs/scenarios.md)."""
+
+    kp: np.ndarray = positive([0.2, 0.2])  # diag K_p of the MPF law (3.8)
+    eps: np.ndarray = spec_field([1.0, 0.0])  # offset point (2.23), m
+    v_d: float = spec_field(1.0)  # m/s, path-variable reference speed (3.4)
+    k_e: float = non_negative(2.0)  # error correction gain (3.5)
+    k_c: float = non_negative(0.1)  # consensus gain (3.20)
+    rho: float = non_negative(0.2)  # FOSM sliding gain (3.11); fosm and fosm-do only
+    eps_w: float = positive(0.5)  # boundary layer of the sliding term (3.11)
+    v_c: float = positive(1.7)  # override limits of the virtual command
+    omega_c: float = positive(1.0)
+    override: bool = spec_field(True)
+    v_max: float = from_scenario("world.v_max")
+    v_min: float = from_scenario("world.v_min")
+    omega_max: float = from_scenario("world.omega_max", "positive")
+    do_rise_time: float = positive(20.0)  # s, disturbance observer (3.14) rise time
+    do_rise_time_heading: float = same_as("do_rise_time", "positive")  # (3.15)
+    kf_accel_var: np.ndarray = positive([0.1, 0.1])  # target KF (3.28)
+    kf_alpha_var: float = positive(1e-4)
+    kf_meas_var: np.ndarray = positive([0.1, 0.1])
+    kf_heading_var: float = positive(1e-4)
+    kf_p0_std: np.ndarray = positive([2.0, 1.0, 0.1, 0.1])
+    target_timeout: float = positive(10.0)  # s without a report: the estimate is stale
+
+
 class MovingPathFollowing:
     """Shared machinery; subclasses fix `robust` (sliding term) and `observer` (DO)."""
 
@@ -46,38 +82,26 @@ class MovingPathFollowing:
     observer = False
 
     def __init__(self, vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> None:
-        p = controller_params(vehicle, scenario)
         pk = f"{key}.params"
-        world = scenario.get("world", {})
+        p = read_params(MpfParams, vehicle, scenario, key)
         self.id = int(vehicle["id"])
-        self.kp = np.diag(param(p, "kp", [0.2, 0.2], pk))
-        self.eps = param(p, "eps", [1.0, 0.0], pk)
-        self.v_d = param(p, "v_d", 1.0, pk)
-        self.k_e = param(p, "k_e", 2.0, pk)
-        self.k_c = param(p, "k_c", 0.1, pk)
-        self.rho = param(p, "rho", 0.2, pk) if self.robust else 0.0
-        self.eps_w = param(p, "eps_w", 0.5, pk)
-        self.v_c = param(p, "v_c", 1.7, pk)
-        self.omega_c = param(p, "omega_c", 1.0, pk)
-        self.use_override = param(p, "override", True, pk)
-        self.v_max = param(p, "v_max", float(world.get("v_max", 1.7)), pk)
-        self.v_min = param(p, "v_min", float(world.get("v_min", -1.7)), pk)
-        self.omega_max = param(p, "omega_max", float(world.get("omega_max", 1.0)), pk)
-        rise = param(p, "do_rise_time", 20.0, pk)
-        rise_h = param(p, "do_rise_time_heading", rise, pk)
+        self.kp, self.eps, self.v_d, self.k_e, self.k_c = np.diag(p.kp), p.eps, p.v_d, p.k_e, p.k_c
+        self.rho = p.rho if self.robust else 0.0
+        self.eps_w, self.v_c, self.omega_c = p.eps_w, p.v_c, p.omega_c
+        self.use_override = p.override
+        self.v_max, self.v_min, self.omega_max = p.v_max, p.v_min, p.omega_max
+        rise, rise_h = p.do_rise_time, p.do_rise_time_heading
         kf = TargetKFConfig(
-            accel_var=tuple(param(p, "kf_accel_var", [0.1, 0.1], pk)),
-            alpha_var=param(p, "kf_alpha_var", 1e-4, pk),
-            meas_var=tuple(param(p, "kf_meas_var", [0.1, 0.1], pk)),
-            heading_var=param(p, "kf_heading_var", 1e-4, pk),
-            p0_std=tuple(param(p, "kf_p0_std", [2.0, 1.0, 0.1, 0.1], pk)),
-            timeout=param(p, "target_timeout", 10.0, pk))
-        self.topology = self._topology(p.get("topology", "all"), f"{pk}.topology")
+            accel_var=tuple(p.kf_accel_var), alpha_var=p.kf_alpha_var,
+            meas_var=tuple(p.kf_meas_var), heading_var=p.kf_heading_var,
+            p0_std=tuple(p.kf_p0_std), timeout=p.target_timeout)
+        topology = controller_params(vehicle, scenario).get("topology", "all")
+        self.topology = self._topology(topology, f"{pk}.topology")
         # whose PathInfo this controller uses (None: every vehicle's); the vehicle process
         # subscribes to those keys only
         self.path_sources: set[int] | None = None if self.topology == "all" else \
             neighbour_set(self.id, self.topology, (v["id"] for v in scenario["vehicles"]))
-        self._check(pk, kf, rise, rise_h)
+        self._check(pk)
         self.gains = ObserverGains.from_rise_time(rise, rise_h)
         if "path" not in vehicle:
             raise ScenarioError(f"{key}.path", "required: the path in the target frame (3.27)")
@@ -91,21 +115,10 @@ class MovingPathFollowing:
         self._eps_x, self._eps_y = float(self.eps[0]), float(self.eps[1])
         self._kp = tuple(float(k) for k in self.kp.ravel())  # (K11, K12, K21, K22)
 
-    def _check(self, pk: str, kf: TargetKFConfig, rise: float, rise_h: float) -> None:
+    def _check(self, pk: str) -> None:
+        """What the field bounds of MpfParams cannot say."""
         if self.eps[0] == 0:
             raise ScenarioError(f"{pk}.eps", "eps_x must be non-zero (Delta_eps singular, 2.25)")
-        positive = {"kp": min(np.diag(self.kp)), "eps_w": self.eps_w, "v_c": self.v_c,
-                    "omega_c": self.omega_c, "do_rise_time": rise,
-                    "do_rise_time_heading": rise_h, "target_timeout": kf.timeout,
-                    "kf_alpha_var": kf.alpha_var, "kf_heading_var": kf.heading_var,
-                    "kf_accel_var": min(kf.accel_var), "kf_meas_var": min(kf.meas_var),
-                    "kf_p0_std": min(kf.p0_std), "omega_max": self.omega_max}
-        for name, val in positive.items():
-            if not val > 0:
-                raise ScenarioError(f"{pk}.{name}", "must be positive")
-        for name, val in {"k_e": self.k_e, "k_c": self.k_c, "rho": self.rho}.items():
-            if val < 0:
-                raise ScenarioError(f"{pk}.{name}", "must be >= 0")
         if not self.v_min < self.v_max:
             raise ScenarioError(f"{pk}.v_min", "must be below v_max")
 

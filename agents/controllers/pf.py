@@ -2,15 +2,28 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from agents.controller import ControlOutput, Observation, param
-from agents.controllers import controller_params
+from agents.controller import ControlOutput, Observation
+from agents.params import from_scenario, read_params, spec_field
 from shoal.control.pf import path_variable_rate, pf_error, pf_law
 from shoal.errors import ScenarioError
 from shoal.geometry.paths import path_from_table
+
+
+@dataclass(frozen=True)
+class PfParams:
+    """Parameters of "pf" (docs/scenarios.md)."""
+
+    kp: np.ndarray = spec_field([0.5, 0.5])  # diag K_p of (2.28)
+    eps: np.ndarray = spec_field([1.0, 0.0])  # offset point (2.23), m
+    v_d: float = spec_field(1.0)  # m/s along the path (4.1)
+    k_e: float = spec_field(0.5)  # (4.2)
+    v_max: float = from_scenario("world.v_max")
+    omega_max: float = from_scenario("world.omega_max")
 
 
 class PathFollowing:
@@ -20,14 +33,10 @@ class PathFollowing:
     path_sources: frozenset[int] | None = frozenset()
 
     def __init__(self, vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> None:
-        p = controller_params(vehicle, scenario)
         pk = f"{key}.params"
-        self.kp = np.diag(param(p, "kp", [0.5, 0.5], pk))
-        self.eps = param(p, "eps", [1.0, 0.0], pk)
-        self.v_d = param(p, "v_d", 1.0, pk)
-        self.k_e = param(p, "k_e", 0.5, pk)
-        self.v_max = param(p, "v_max", float(scenario["world"]["v_max"]), pk)
-        self.omega_max = param(p, "omega_max", float(scenario["world"]["omega_max"]), pk)
+        p = read_params(PfParams, vehicle, scenario, key)
+        self.kp, self.eps = np.diag(p.kp), p.eps
+        self.v_d, self.k_e, self.v_max, self.omega_max = p.v_d, p.k_e, p.v_max, p.omega_max
         if self.eps[0] == 0:
             raise ScenarioError(f"{pk}.eps", "eps_x must be non-zero (Delta_eps singular, 2.25)")
         self.path = path_from_table(vehicle.get("path", {}), f"{key}.path")

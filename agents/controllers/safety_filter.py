@@ -15,12 +15,13 @@ Config keys: docs/safety.md.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from agents.controller import ControlOutput, Observation, QPReport, param
-from agents.controllers import controller_params
+from agents.controller import ControlOutput, Observation, QPReport
+from agents.params import from_scenario, non_negative, positive, read_params, spec_field
 from shoal.control.cbf import BarrierRow, safety_filter
 from shoal.control.pf import offset_point, path_variable_rate, pf_error, pf_law
 from shoal.control.planner import inflate, plan_path
@@ -45,6 +46,32 @@ def read_goals(vehicle: dict[str, Any], key: str) -> list[np.ndarray]:
     return out
 
 
+
+
+@dataclass(frozen=True)
+class SafetyFilterParams:
+    """Parameters of "safety_filter" (docs/safety.md, docs/scenarios.md)."""
+
+    kp: np.ndarray = spec_field([0.5, 0.5])  # diag K_p of the PF law (2.28)
+    eps: np.ndarray = spec_field([1.0, 0.0])  # offset point (2.23); sec. 4.1 has eps_y = 0
+    v_d: float = spec_field(1.0)  # m/s along the planned path (4.1)
+    k_e: float = spec_field(0.5)  # (4.2)
+    beta: float = positive(1.0)  # class-K gain of the CBF rows (4.5)
+    margin: float = spec_field(2.0)  # m, planner clearance around obstacles
+    goal_radius: float = positive(2.0)  # m, a goal counts as reached within it
+    planner: bool = spec_field(True)  # B-spline re-planning around detections (sec. 4.1.3)
+    axis_ratio: float = from_scenario("safety.obstacle_axis_ratio")  # b/a of fitted ellipses
+    v_max: float = from_scenario("world.v_max")
+    v_min: float = from_scenario("world.v_min")
+    omega_max: float = from_scenario("world.omega_max")
+    # what the rows are robust to (docs/safety.md "Robust to the sea"), in SeaBounds order
+    d_v_bound: float = non_negative(0.0)
+    d_omega_bound: float = non_negative(0.0)
+    position_error: float = non_negative(0.0)
+    heading_error: float = non_negative(0.0)
+    autopilot_tau: float = non_negative(0.0)
+
+
 SEA_KEYS = ("d_v_bound", "d_omega_bound", "position_error", "heading_error", "autopilot_tau")
 
 
@@ -55,21 +82,12 @@ class SafetyFilter:
     path_sources: frozenset[int] | None = frozenset()
 
     def __init__(self, vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> None:
-        p = controller_params(vehicle, scenario)
         pk = f"{key}.params"
-        world, safety = scenario["world"], scenario.get("safety", {})
-        self.kp = np.diag(param(p, "kp", [0.5, 0.5], pk))
-        self.eps = param(p, "eps", [1.0, 0.0], pk)
-        self.v_d = param(p, "v_d", 1.0, pk)
-        self.k_e = param(p, "k_e", 0.5, pk)
-        self.beta = param(p, "beta", 1.0, pk)
-        self.margin = param(p, "margin", 2.0, pk)
-        self.goal_radius = param(p, "goal_radius", 2.0, pk)
-        self.use_planner = param(p, "planner", True, pk)
-        self.ratio = param(p, "axis_ratio", float(safety.get("obstacle_axis_ratio", 0.6)), pk)
-        v_max = param(p, "v_max", float(world["v_max"]), pk)
-        v_min = param(p, "v_min", float(world["v_min"]), pk)
-        w_max = param(p, "omega_max", float(world["omega_max"]), pk)
+        p = read_params(SafetyFilterParams, vehicle, scenario, key)
+        self.kp, self.eps, self.v_d, self.k_e = np.diag(p.kp), p.eps, p.v_d, p.k_e
+        self.beta, self.margin, self.goal_radius = p.beta, p.margin, p.goal_radius
+        self.use_planner, self.ratio = p.planner, p.axis_ratio
+        v_max, v_min, w_max = p.v_max, p.v_min, p.omega_max
         self.u_min, self.u_max = np.array([v_min, -w_max]), np.array([v_max, w_max])
         if self.eps[0] == 0:
             raise ScenarioError(f"{pk}.eps", "eps_x must be non-zero (Delta_eps singular, 2.25)")
@@ -77,14 +95,7 @@ class SafetyFilter:
             raise ScenarioError(f"{pk}.eps", "sec. 4.1 uses eps_y = 0")
         if not 0 < self.ratio <= 1:
             raise ScenarioError(f"{pk}.axis_ratio", "must be in (0, 1]")
-        for name in ("beta", "goal_radius"):
-            if not getattr(self, name) > 0:
-                raise ScenarioError(f"{pk}.{name}", "must be positive")
-        sea = [param(p, name, 0.0, pk) for name in SEA_KEYS]
-        for name, value in zip(SEA_KEYS, sea, strict=True):
-            if value < 0:
-                raise ScenarioError(f"{pk}.{name}", "must be >= 0")
-        self.sea = SeaBounds(*sea)  # what the rows are robust to (docs/safety.md)
+        self.sea = SeaBounds(*(getattr(p, name) for name in SEA_KEYS))
         self.period = 1.0 / float(scenario["run"]["control_rate"])
         self.v_abs = float(max(abs(v_min), abs(v_max)))
         self.omega_abs = float(w_max)

@@ -12,10 +12,10 @@ from typing import Any
 
 import numpy as np
 
+from agents.controllers import MPF_CONTROLLERS
 from shoal import scenario as scenario_mod
 from shoal.errors import ScenarioError
 from shoal.fleet.launcher import Launcher, RunOptions
-from shoal.results.summary.mpf import MPF_CONTROLLERS
 
 KEYS = ("mpf_error_steady_mean", "mpf_error_steady_max", "chattering", "effort",
         "disturbance_estimate_error")

@@ -44,6 +44,7 @@ from proto import (
     TargetState,
     VehicleState,
 )
+from shoal.defaults import setting
 from shoal.geometry.scene import BodyShape, body_shapes, build_paths, lane_polylines, vehicle_paths
 from shoal.mavlink.geo import Origin, geodetic_from_local, origin_of
 
@@ -341,7 +342,7 @@ class FoxgloveConverter:
         from shoal.geometry.ellipse import fit_to_box
         from shoal.geometry.scene import ellipse_outline
 
-        ratio = float(self.scenario.get("safety", {}).get("obstacle_axis_ratio", 0.6))
+        ratio = float(setting(self.scenario, "safety.obstacle_axis_ratio"))
         grey, orange = (0.7, 0.7, 0.7), (1.0, 0.55, 0.0)
         lines = []
         for i in range(len(msg.ids)):

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from shoal.defaults import setting
 from shoal.errors import ScenarioError
 from shoal.geometry.ellipse import Ellipse, check_body_axes
 from shoal.geometry.frames import rot
@@ -30,16 +31,15 @@ class VehicleBody:
 
 
 def vehicle_body(vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> VehicleBody:
-    safety = scenario.get("safety", {})
     params = dict(scenario.get("controller", {}))
     params.update(vehicle.get("params", {}))
     where = f"{key}.params.body_axes" if "body_axes" in params else "safety.body_axes"
-    raw = params.get("body_axes", safety.get("body_axes", [2.0, 1.2]))
+    raw = params.get("body_axes", setting(scenario, "safety.body_axes"))
     try:
         axes = check_body_axes(np.asarray(raw, float))
     except (TypeError, ValueError) as exc:
         raise ScenarioError(where, str(exc)) from None
-    off = params.get("body_offset", safety.get("body_offset", 0.0))
+    off = params.get("body_offset", setting(scenario, "safety.body_offset"))
     if isinstance(off, bool) or not isinstance(off, (int, float)) or not np.isfinite(off):
         raise ScenarioError(f"{key}.params.body_offset", f"expected a number, got {off!r}")
     return VehicleBody(axes, float(off))

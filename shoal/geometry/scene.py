@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from shoal.defaults import setting
 from shoal.errors import ScenarioError
 
 PATH_SAMPLES = 200
@@ -103,16 +104,15 @@ def lane_polylines(scenario: dict[str, Any], n: int = PATH_SAMPLES) -> dict[int,
 def body_shapes(scenario: dict[str, Any]) -> dict[int, BodyShape]:
     """Each vehicle's barrier shape: a circle of radius D_s/2 for the CPF controller (pairwise
     distance D_s), else the body ellipse `params.body_axes` or `safety.body_axes`."""
-    safety = scenario.get("safety", {})
     out = {}
     for v in scenario.get("vehicles", []):
         if v.get("controller") == "cpf":
-            r = float(scenario.get("cpf", {}).get("safety_distance", 1.0)) / 2.0
+            r = float(setting(scenario, "cpf.safety_distance")) / 2.0
             out[int(v["id"])] = BodyShape(r, r)
             continue
-        axes = v.get("params", {}).get("body_axes", safety.get("body_axes"))
+        axes = v.get("params", {}).get("body_axes", setting(scenario, "safety.body_axes"))
         if isinstance(axes, list) and len(axes) == 2 and all(
                 isinstance(x, (int, float)) and x > 0 for x in axes):
             out[int(v["id"])] = BodyShape(float(axes[0]), float(axes[1]),
-                                          float(safety.get("body_offset", 0.0)))
+                                          float(setting(scenario, "safety.body_offset")))
     return out

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from shoal.defaults import SECTIONS, setting
 from shoal.errors import ScenarioError, ShoalError
 from shoal.geometry.frames import wrap_angle
 
@@ -36,7 +37,7 @@ class Origin:
         return [self.lat, self.lon, self.alt]
 
 
-DEFAULT_ORIGIN = Origin(41.185, -8.704)  # Porto de Leixoes
+DEFAULT_ORIGIN = Origin(*SECTIONS["world"]["origin"])  # Porto de Leixoes
 
 
 def _checked(values: list[float]) -> str | None:
@@ -66,7 +67,7 @@ def origin_of(scenario: dict, override: str | None = None) -> Origin:
     world.origin [lat, lon, alt] (docs/scenarios.md)."""
     if override:
         return parse_origin(override)
-    values = [float(v) for v in scenario.get("world", {}).get("origin", DEFAULT_ORIGIN.as_list())]
+    values = [float(v) for v in setting(scenario, "world.origin")]
     problem = _checked(values)
     if problem:
         raise ScenarioError("world.origin", f"{values!r}: {problem}")

@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from shoal.defaults import setting
 from shoal.errors import ScenarioError
 
 LOSS_PARAMS: dict[str, dict[str, Any]] = {
@@ -111,14 +112,13 @@ def _gilbert_elliott(out: dict[str, Any], table: dict[str, Any], key: str) -> No
 
 def links_from_scenario(scenario: dict[str, Any]) -> dict[str, Any]:
     """Validate network.loss / latency / jitter / overrides; return the LinkModel config."""
-    net = scenario.get("network", {})
     cfg: dict[str, Any] = {
-        "loss": validate_loss(net.get("loss", {"model": "none"}), "network.loss"),
-        "latency": _number("network.latency", net.get("latency", 0.0), 0.0),
-        "jitter": _number("network.jitter", net.get("jitter", 0.0), 0.0),
+        "loss": validate_loss(setting(scenario, "network.loss"), "network.loss"),
+        "latency": _number("network.latency", setting(scenario, "network.latency"), 0.0),
+        "jitter": _number("network.jitter", setting(scenario, "network.jitter"), 0.0),
         "overrides": [],
     }
-    overrides = net.get("overrides", [])
+    overrides = setting(scenario, "network.overrides")
     if not isinstance(overrides, list):
         raise ScenarioError("network.overrides", "expected a list of tables")
     for i, ov in enumerate(overrides):

@@ -26,6 +26,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from shoal.defaults import setting
 from shoal.geometry.scene import body_shapes, lane_polylines, vehicle_paths  # noqa: E402
 from shoal.results.recording import Recording  # noqa: E402
 
@@ -196,9 +197,9 @@ def barriers(rec: Recording, scenario: dict[str, Any]) -> Figure | None:
 
 def disturbance(rec: Recording, scenario: dict[str, Any]) -> Figure | None:
     world = scenario.get("world", {})
-    current = world.get("current", [0.0, 0.0])
+    current = setting(scenario, "world.current")
     ref = {"d_hat_x": float(current[0]), "d_hat_y": float(current[1]),
-           "d_hat_omega": float(world.get("angular_disturbance", 0.0))} if world else None
+           "d_hat_omega": float(setting(scenario, "world.angular_disturbance"))} if world else None
     return _value_figure(rec, DISTURBANCES, reference=ref)
 
 

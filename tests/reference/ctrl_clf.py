@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.controller import ControlOutput, Observation, QPReport, param
-from agents.controllers import controller_params
+from agents.controller import ControlOutput, Observation, QPReport
+from agents.params import controller_params, param
 from shoal.equilibria.cache import cached_compatible_hessian
 from shoal.equilibria.problem import QuadraticProblem
 from shoal.errors import ScenarioError

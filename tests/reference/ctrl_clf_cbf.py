@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.controller import ControlOutput, Neighbour, Observation, QPReport, param
-from agents.controllers import controller_params
+from agents.controller import ControlOutput, Neighbour, Observation, QPReport
+from agents.params import controller_params, param
 from shoal.control.sampled_margin import margins_for_scenario
 from shoal.control.stale import reachable_ellipse
 from shoal.errors import ScenarioError

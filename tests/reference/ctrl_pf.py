@@ -6,8 +6,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.controller import ControlOutput, Observation, param
-from agents.controllers import controller_params
+from agents.controller import ControlOutput, Observation
+from agents.params import controller_params, param
 from shoal.errors import ScenarioError
 from shoal.geometry.paths import path_from_table
 

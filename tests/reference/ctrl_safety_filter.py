@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.controller import ControlOutput, Observation, QPReport, param
-from agents.controllers import controller_params
+from agents.controller import ControlOutput, Observation, QPReport
+from agents.params import controller_params, param
 from shoal.control.planner import inflate, plan_path
 from shoal.control.sampled_margin import obstacle_l2, sampled_margin
 from shoal.errors import ScenarioError

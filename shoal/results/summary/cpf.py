@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from shoal.defaults import setting
 from shoal.geometry.paths import Path, path_from_table
 from shoal.results.deadlock import crossing_order, detect_deadlock
 
@@ -74,7 +75,7 @@ def cpf(d: RunData) -> dict[str, Any]:
                      "point": [float(c) for c in centre]},
         "deadlock": {"detected": dead["detected"], "time_s": dead["time_s"],
                      "positions": {str(i): p for i, p in dead["positions"].items()}},
-        "safety_distance_m": float(d.scenario.get("cpf", {}).get("safety_distance", 1.0)),
+        "safety_distance_m": float(setting(d.scenario, "cpf.safety_distance")),
         "min_vehicle_distance_m": _min_pair_distance(pos) if t.size else None,
         "min_virtual_point_distance_m": _min_pair_distance(virtual) if t.size else None,
         "final_consensus_error": (max(final) - min(final)) if final else None,

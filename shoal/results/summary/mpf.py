@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.controllers import MPF_CONTROLLERS
 from shoal.results.mpf_metrics import (
     chattering,
     control_effort,
@@ -22,8 +23,6 @@ from shoal.results.mpf_metrics import (
     steady_error,
 )
 from shoal.results.summary.data import RunData
-
-MPF_CONTROLLERS = ("nominal", "fosm", "fosm-do")
 
 
 def mpf_vehicle_ids(d: RunData) -> list[int]:
