@@ -33,6 +33,7 @@ from proto import (
     TargetState,
     VehicleState,
 )
+from proto.keys import vehicle_id_of
 from shoal.control.resync import closest_gamma, consensus_gamma
 from shoal.net import LinkModel, links_from_scenario
 from shoal.node import Node, SeriesLog
@@ -69,6 +70,8 @@ class Agent:
         self.obstacles: dict[int, np.ndarray] = {}
         self.new_obstacles = False
         self.priorities: dict[int, int] = {}
+        self.priorities_t = -1.0  # sim time of the vector in use
+        self.last_tick = -1  # the newest tick taken from a Clock
         self.pose = np.array(self.vehicle["start"], float)
         self.state: VehicleState | None = None  # the pending tick, not yet answered
         self.recorder_up = False
@@ -103,6 +106,9 @@ class Agent:
 
     # --- callbacks ---
     def on_path(self, key: str, msg: PathInfo) -> None:
+        if msg.id != vehicle_id_of(key) or msg.id not in self.desired_priority:
+            self.node.counters.reject(key, "foreign")  # not the key's vehicle, or no vehicle
+            return
         if msg.id == self.vid:
             return
         self.path_heard[msg.id] = max(msg.t, self.path_heard.get(msg.id, -1.0))
@@ -168,6 +174,10 @@ class Agent:
             self.obstacles[oid] = c
 
     def on_priorities(self, key: str, msg: Priorities) -> None:
+        if msg.t < self.priorities_t:
+            self.node.counters.reject(key, "stale")  # older than the vector in use
+            return
+        self.priorities_t = msg.t
         self.priorities = {int(k): int(v) for k, v in msg.priorities.items()}
 
     def on_world_alive(self, key: str, up: bool) -> None:
@@ -194,6 +204,10 @@ class Agent:
             return
         if msg.paused or not msg.states:
             return
+        if msg.tick <= self.last_tick:
+            self.node.counters.reject(key, "stale")  # a tick already taken: not the world's
+            return
+        self.last_tick = msg.tick
         for target in msg.targets:
             self.on_target(target)
         for det in msg.detections:

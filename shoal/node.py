@@ -2,9 +2,22 @@
 its one main loop, and the stats/series files it leaves in RUN_DIR for the summary.
 
 Threads: Zenoh calls a subscription's callback on its own network thread. Those callbacks
-only hand the payload over to the process's inbox (`queue.SimpleQueue.put`: no decoding, no
-lock, no publishing, never blocking), and everything else (decode, observe, step, publish)
-runs on the process's main thread in `Node.run_until`, one message at a time, in arrival order.
+only count the payload, reject it before decoding when it cannot be a message (empty, not a
+msgpack map, larger than the subscription's bound) and hand it over to the process's inbox
+(`queue.SimpleQueue.put`: no decoding, no publishing, never blocking; one short lock for the
+counts); everything else (decode, observe, step, publish) runs on the process's main thread in
+`Node.run_until`, one message at a time, in arrival order.
+
+Bounded inbox (docs/faults.md, flood): each subscription may have at most INBOX_CAP of its
+messages waiting; one more is dropped and counted (`inbox_dropped`), so a flood on one key can
+neither grow the process's memory nor queue the other keys' messages (the world's Clock) behind
+an unbounded backlog, and a stop request is handled within a bounded time. Every message that
+reaches a callback is accounted, each term counted where it happens: `arrived` = `delivered`
+(handed to its handler) + `undecodable` + `malformed_before_decode` + `inbox_dropped` +
+`left_at_stop` (still queued when the process wrote its counters); of the delivered, `rejected`
+were decoded but refused by a handler's rule (a stale Clock, a foreign id), the rest used.
+Messages lost inside Zenoh (its queues, a closed link) never reach a callback and cannot be
+counted here.
 """
 
 from __future__ import annotations
@@ -25,6 +38,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import numpy as np
 
 from proto import DecodeError, Keys, Message, decode, encode, key_class
@@ -46,40 +60,103 @@ def add_node_arguments(parser: argparse.ArgumentParser) -> None:
 # DROP, so that two processes flooding each other cannot block each other's puts.
 BLOCKING_CLASSES = frozenset({"clock", "cmd", "path", "priorities", "control"})
 
+# Messages of one subscription that may wait in the inbox. Lower bound: the honest burst of one
+# subscription, at most one message per vehicle and tick (path/*: N, 2N a tick late), far below
+# this for the fleets Shoal runs (<= 50 vehicles), plus what a flood brings while the process is
+# descheduled. Upper bound: an honest message queued behind full inboxes waits S x INBOX_CAP x c
+# (S flooded subscriptions, c the main loop's cost per flood message, measured 2-4 us): with
+# S = 3, 12 ms, well inside one control period (docs/faults.md, flood).
+INBOX_CAP = 1024
+MAX_PAYLOAD = 1 << 20  # bytes: what proto.decode accepts at most
+# where a msgpack map's first key starts, by its first byte (fixmap, map16, map32)
+MAP_BODY = {**dict.fromkeys(range(0x80, 0x90), 1), 0xDE: 3, 0xDF: 5}
+
+
+def kind_prefix(kind: type[Message]) -> bytes:
+    """The bytes proto.encode writes first inside the map: the tag key "k" and the kind name
+    (msgspec encodes a tagged Struct's tag before its fields)."""
+    return msgspec.msgpack.encode({"k": kind.KIND})[1:]  # the map {"k": KIND} minus its header
+
+
+def looks_like(payload: bytes, prefix: bytes, max_bytes: int) -> bool:
+    """Cheap test before decoding (C-level bytes operations, no allocation): at most max_bytes,
+    a msgpack map whose first entry is the expected kind's tag as proto.encode writes it."""
+    if not payload or len(payload) > max_bytes:
+        return False
+    start = MAP_BODY.get(payload[0])
+    return start is not None and payload.startswith(prefix, start)
+
 
 def must_not_drop(key: str) -> bool:
     return key_class(key) in BLOCKING_CLASSES
 
 
 class Counters:
-    """Messages published, received and dropped as malformed, per key class. Malformed
-    payloads are logged at most once per key per second."""
+    """Messages published, received and dropped, per key class. Malformed payloads are logged
+    at most once per key per second. `arrived`, `early_malformed` and `inbox_dropped` are
+    written by the Zenoh callbacks (under `intake_lock`), the others by the main thread."""
 
     def __init__(self, name: str) -> None:
         self.name = name
         self.published: dict[str, int] = defaultdict(int)
         self.received: dict[str, int] = defaultdict(int)
         self.malformed: dict[str, int] = defaultdict(int)
+        self.arrived: dict[str, int] = defaultdict(int)
+        self.early_malformed: dict[str, int] = defaultdict(int)  # rejected before decode
+        self.inbox_dropped: dict[str, int] = defaultdict(int)
+        self.rejected: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
+        self.left_at_stop: dict[str, int] = defaultdict(int)
+        self.delivered: dict[str, int] = defaultdict(int)  # arrivals handed to their handler
+        self.undecodable: dict[str, int] = defaultdict(int)  # arrivals that failed decode
         self._last_log: dict[str, float] = {}
         self._lock = threading.Lock()
+        self.intake_lock = threading.Lock()
 
-    def malformed_message(self, key: str, err: Exception) -> None:
+    def malformed_message(self, key: str, err: Exception, count: bool = True) -> None:
         cls = key_class(key)
         with self._lock:
-            self.malformed[cls] += 1
+            if count:
+                self.malformed[cls] += 1
             now = time.monotonic()
             if now - self._last_log.get(key, -10.0) >= 1.0:
                 self._last_log[key] = now
                 print(f"{self.name}: dropped malformed message on {key}: {err}",
                       file=sys.stderr, flush=True)
 
+    def reject(self, key: str, reason: str) -> None:
+        """A decoded message a handler refused by its rule (stale, foreign id, unknown action):
+        counted per reason and key class (main thread)."""
+        self.rejected[reason][key_class(key)] += 1
+
     def as_dict(self) -> dict[str, Any]:
-        return {"published": dict(self.published), "received": dict(self.received),
-                "malformed_dropped": dict(self.malformed)}
+        with self.intake_lock:
+            early = dict(self.early_malformed)
+            arrived, inbox = dict(self.arrived), dict(self.inbox_dropped)
+        received, malformed = dict(self.received), dict(self.malformed)
+        for cls, n in early.items():  # rejected before decode: received and malformed too
+            received[cls] = received.get(cls, 0) + n
+            malformed[cls] = malformed.get(cls, 0) + n
+        return {"published": dict(self.published), "received": received,
+                "malformed_dropped": malformed, "arrived": arrived,
+                "malformed_before_decode": early, "inbox_dropped": inbox,
+                "delivered": dict(self.delivered), "undecodable": dict(self.undecodable),
+                "rejected": {r: dict(v) for r, v in self.rejected.items()},
+                "left_at_stop": dict(self.left_at_stop)}
 
 
 ALIVE = object()  # inbox marker: a liveliness change (payload = alive: bool)
 RAW = object()  # inbox marker: hand the handler the payload bytes undecoded
+
+
+class _Intake:
+    """One subscription's share of the inbox: its key class and how many of its messages are
+    queued (both sides under the counters' intake lock)."""
+
+    __slots__ = ("cls", "queued")
+
+    def __init__(self, cls: str) -> None:
+        self.cls = cls
+        self.queued = 0
 
 
 class StopEvent(threading.Event):
@@ -109,6 +186,7 @@ class Node:
         self.run_dir = Path(args.run_dir) if args.run_dir else None
         self.counters = Counters(self.name)
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self.intake_open = True  # False once the counters are final: callbacks return at once
         self.stop = StopEvent(self.inbox)
         self._timers: list[tuple[float, int, Callable[[], None]]] = []
         self._timer_seq = itertools.count()
@@ -136,22 +214,51 @@ class Node:
             return None
 
     def subscribe(self, key_expr: str, expected: type[Message] | None,
-                  handler: Callable[[str, Any], None]) -> None:
+                  handler: Callable[[str, Any], None], max_bytes: int = MAX_PAYLOAD) -> None:
         """handler(key, msg) on the main loop for each valid message on key_expr."""
-        put, now = self.inbox.put, time.monotonic
-        self.bus.subscribe(key_expr, lambda key, payload: put((handler, expected, key, payload,
-                                                              now())))
+        self.bus.subscribe(key_expr, self._intake(key_expr, expected, handler, max_bytes))
 
     def subscribe_raw(self, key_expr: str, handler: Callable[[str, bytes], None]) -> None:
-        """handler(key, payload) on the main loop, undecoded (the recorder)."""
+        """handler(key, payload) on the main loop, undecoded (the recorder: it keeps every
+        payload, so nothing is rejected before the handler)."""
+        self.bus.subscribe(key_expr, self._intake(key_expr, RAW, handler, None))
+
+    def _intake(self, key_expr: str, expected: Any, handler: Callable[[str, Any], None],
+                max_bytes: int | None) -> Callable[[str, bytes], None]:
+        """The Zenoh callback of one subscription: count, reject what cannot be a message
+        (max_bytes None: nothing), drop beyond INBOX_CAP queued, hand over the rest."""
+        intake = _Intake(key_class(key_expr))
+        cls, c, lock = intake.cls, self.counters, self.counters.intake_lock
         put, now = self.inbox.put, time.monotonic
-        self.bus.subscribe(key_expr, lambda key, payload: put((handler, RAW, key, payload,
-                                                              now())))
+        prefix = kind_prefix(expected) if max_bytes is not None and expected is not None \
+            else b""
+
+        def _cb(key: str, payload: bytes) -> None:
+            with lock:
+                if not self.intake_open:
+                    return
+                c.arrived[cls] += 1
+                if max_bytes is not None and not looks_like(payload, prefix, max_bytes):
+                    c.early_malformed[cls] += 1
+                elif intake.queued >= INBOX_CAP:
+                    c.inbox_dropped[cls] += 1
+                    return
+                else:  # queued under the lock: once the intake is closed nothing comes in
+                    intake.queued += 1
+                    put((handler, expected, key, payload, now(), intake))
+                    return
+            c.malformed_message(key, DecodeError(
+                f"{len(payload)} bytes, not a msgpack map of at most {max_bytes} bytes "
+                f"beginning with its kind tag {prefix!r}"),
+                count=False)
+
+        return _cb
 
     def watch_alive(self, key_expr: str, handler: Callable[[str, bool], None]) -> None:
         """handler(key, alive) on the main loop for liveliness tokens under key_expr."""
         put, now = self.inbox.put, time.monotonic
-        self.bus.watch_alive(key_expr, lambda key, up: put((handler, ALIVE, key, up, now())))
+        self.bus.watch_alive(key_expr, lambda key, up: put((handler, ALIVE, key, up, now(),
+                                                            None)))
 
     def call_later(self, delay_s: float, fn: Callable[[], None]) -> None:
         """Run fn on the main loop after delay_s wall seconds."""
@@ -201,15 +308,24 @@ class Node:
                 count += 1
         return count
 
-    def _dispatch(self, item: tuple[Any, Any, str, Any, float]) -> None:
-        handler, expected, key, payload, self.received_at = item
+    def _dispatch(self, item: tuple[Any, Any, str, Any, float, _Intake | None]) -> None:
+        handler, expected, key, payload, self.received_at, intake = item
+        c = self.counters
+        if intake is not None:
+            with c.intake_lock:
+                intake.queued -= 1
         self.payload = payload  # the bytes of the message being handled (the world forwards)
         if expected is ALIVE or expected is RAW:
+            if intake is not None:
+                c.delivered[intake.cls] += 1
             handler(key, payload)
             return
         msg = self.receive(key, payload, expected)
-        if msg is not None:
-            handler(key, msg)
+        if msg is None:
+            c.undecodable[intake.cls] += 1
+            return
+        c.delivered[intake.cls] += 1
+        handler(key, msg)
 
     def announce(self, publishes: tuple[str, ...] = ()) -> None:
         """Declare this process alive (after its subscriptions exist), with the publishers of
@@ -218,8 +334,22 @@ class Node:
             self.bus.declare(key)
         self.bus.token(self.keys.alive(self.role, self.ident))
 
+    def close_intake(self) -> None:
+        """Stop taking messages (callbacks return at once, as if unsubscribed) and count what
+        is still queued as `left_at_stop`: from now on the counters are final."""
+        with self.counters.intake_lock:
+            self.intake_open = False
+        while True:
+            try:
+                item = self.inbox.get_nowait()
+            except queue.Empty:
+                return
+            if item is not None and item[5] is not None:
+                self.counters.left_at_stop[item[5].cls] += 1
+
     def write_outputs(self, series: dict[str, np.ndarray] | None = None,
                       extra: dict[str, Any] | None = None) -> None:
+        self.close_intake()
         if self.run_dir is None:
             return
         (self.run_dir / "stats").mkdir(parents=True, exist_ok=True)

@@ -48,6 +48,7 @@ from proto import (
     TickRecord,
     VehicleState,
 )
+from proto.keys import vehicle_id_of
 from shoal.node import Node, SeriesLog
 from simworld.deadline import DeadlineStats
 from simworld.dynamics import FleetModel, GaussMarkovGust
@@ -56,6 +57,7 @@ from simworld.target import target_from_table
 
 STARTUP_TIMEOUT_S = 60.0
 PAUSED_CLOCK_S = 0.5  # wall period of the paused=True Clock while the fleet is paused
+CONTROL_ACTIONS = ("pause", "resume", "stop")
 PROGRESS_S = 0.2  # wall period of the progress Clock for the launcher (a progress line)
 
 
@@ -126,6 +128,9 @@ class World:
 
     # --- handlers (on the main loop): decode already done by Node ---
     def on_cmd(self, key: str, msg: Command) -> None:
+        if msg.id != vehicle_id_of(key):  # not the key's vehicle: refused, not recorded
+            self.node.counters.reject(key, "foreign")
+            return
         self.record_keys.append(key)  # recorded whether applied or not (late, unknown id)
         self.record_payloads.append(self.node.payload)
         i = self.index.get(msg.id)
@@ -153,6 +158,9 @@ class World:
                 self.rejoining[vid] = max(self.tick, 0) * self.dt
 
     def on_control(self, key: str, msg: FleetControl) -> None:
+        if msg.action not in CONTROL_ACTIONS:
+            self.node.counters.reject(key, "unknown_action")  # no Event: a flood stays quiet
+            return
         if msg.action == "pause":
             self.paused = True
         elif msg.action == "resume":
