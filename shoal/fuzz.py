@@ -11,9 +11,11 @@ and benchmarks/fuzz.py.
 from __future__ import annotations
 
 import itertools
+import json
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import msgpack
@@ -24,6 +26,7 @@ from proto import (
     Clock,
     Command,
     Diagnostics,
+    Event,
     FleetControl,
     Keys,
     Message,
@@ -54,6 +57,7 @@ def template(kind: type[Message], ident: int = 1) -> Message:
         Obstacles: lambda: Obstacles(t=0.1, ids=[1], corners=[[0.0, 0.0]] * 4, observer=ident),
         Priorities: lambda: Priorities(t=0.1, priorities={"1": 1}),
         FleetControl: lambda: FleetControl(action="pause", source="fuzz"),
+        Event: lambda: Event(t=0.1, level="info", source="fuzz", text="fuzz"),
         TickRecord: lambda: TickRecord(tick=1, t=0.1, keys=["shoal/fuzz/clock"],
                                        payloads=[encode(Clock(tick=1, t=0.1, dt=0.1))]),
     }[kind]()
@@ -177,13 +181,137 @@ def fuzz(publish: Callable[[str, bytes], None], targets: list[Target], per_key: 
 
 
 def clock_ticks(ticks: list[int]) -> Callable[[str, bytes], None]:
-    """A clock subscriber that appends valid ticks (the fuzzer's own garbage is ignored)."""
+    """A clock subscriber that appends each newer valid tick (the fuzzer's own garbage and the
+    flood's stale Clocks are ignored)."""
     from proto import DecodeError, decode
 
     def _cb(key: str, payload: bytes) -> None:
         try:
-            ticks.append(decode(payload, Clock).tick)
+            tick = decode(payload, Clock).tick
         except DecodeError:
-            pass
+            return
+        if not ticks or tick > ticks[-1]:
+            ticks.append(tick)
 
     return _cb
+
+
+# --- unpaced flood (benchmarks/flood.py, tests/test_flood_e2e.py; docs/faults.md) ---
+
+FLOOD_POOL = 64  # payloads prepared per key before the flood (the flood then only puts)
+
+
+def valid_looking(target: Target, fleet_ids: list[int]) -> bytes:
+    """A payload that decodes as the key's kind but that its receivers refuse by their own
+    rule, counted per process as `rejected` (or, where the rule makes it harmless, used):
+    a Clock or Priorities of t = 0 (stale once the run is under way), a Command or PathInfo
+    whose id is not the key's vehicle (foreign), an unknown FleetControl action, an empty
+    TickRecord of tick 0, an Event (recorded: that is what events are for)."""
+    other = next((v for v in fleet_ids if v != target.ident), target.ident + 1)
+    kind = target.kind
+    if kind is Clock:
+        states = [VehicleState(id=v, tick=0, t=0.0, pose=[0.0, 0.0, 0.0], vel=[0.0, 0.0])
+                  for v in fleet_ids]
+        return encode(Clock(tick=0, t=0.0, dt=0.1, states=states))
+    if kind is Command:
+        return encode(Command(id=other, tick=1, u=[0.0, 0.0]))
+    if kind is PathInfo:
+        return encode(PathInfo(id=other, t=0.1, gamma=0.0, gamma_dot=0.0, pose=[0.0, 0.0, 0.0],
+                               u=[0.0, 0.0]))
+    if kind is Priorities:
+        return encode(Priorities(t=0.0, priorities={str(v): 1 for v in fleet_ids}))
+    if kind is FleetControl:
+        return encode(FleetControl(action="flood", source="flood"))
+    if kind is TickRecord:
+        return encode(TickRecord(tick=0, t=0.0))
+    if kind is Event:
+        return encode(Event(t=0.0, level="info", source="flood", text="flood"))
+    raise ValueError(f"no valid-looking {kind.__name__}")
+
+
+def flood_targets(keys: Keys, vehicle_ids: list[int], priorities: bool = False) -> list[Target]:
+    """Every key a fleet user may put on in the peer topology that a fleet process listens to:
+    the fuzzer's targets, the progress Clock, the TickRecord and events (the recorder's)."""
+    out = fleet_targets(keys, vehicle_ids, priorities=priorities)
+    have = {t.key for t in out}
+    for key, kind in ((keys.progress, Clock), (keys.record, TickRecord), (keys.events, Event)):
+        if key not in have:
+            out.append(Target(key, kind, 1))
+    return out
+
+
+def flood_pool(targets: list[Target], fleet_ids: list[int], seed: int = 0,
+               size: int = FLOOD_POOL) -> dict[str, list[bytes]]:
+    """Per key `size` payloads: every other one valid-looking, the rest malformed of every
+    family (`bad_payloads`)."""
+    rng = np.random.default_rng(seed)
+    pool: dict[str, list[bytes]] = {}
+    for t in targets:
+        bad = bad_payloads(t.kind, rng, t.ident)
+        good = valid_looking(t, fleet_ids)
+        pool[t.key] = [good if i % 2 == 0 else next(bad)[1] for i in range(size)]
+    return pool
+
+
+def flood(publish: Callable[[str, bytes], None], pool: dict[str, list[bytes]],
+          seconds: float, rate: float | None = None,
+          stop: Callable[[], bool] | None = None) -> dict[str, Any]:
+    """Put the pool's payloads round-robin over the keys, unpaced (no wait for the fleet), for
+    `seconds` of wall time, or until stop(). `rate` (messages/s): at most that many, in
+    batches of one message per key; None: as fast as the puts go. Returns per-key counts, the
+    wall time and the rate reached."""
+    keys = list(pool)
+    sent = dict.fromkeys(keys, 0)
+    t0 = time.perf_counter()
+    end = t0 + seconds
+    n = 0
+    i = 0
+    while (now := time.perf_counter()) < end and not (stop is not None and stop()):
+        if rate is not None and n >= (now - t0) * rate:
+            time.sleep(min(len(keys) / rate, end - now))  # ahead of the rate: let it catch up
+            continue
+        for key in keys:
+            publish(key, pool[key][i % len(pool[key])])
+            sent[key] += 1
+        n += len(keys)
+        i += 1
+    took = time.perf_counter() - t0
+    return {"sent": sent, "total": n, "seconds": took, "rate_per_s": n / took if took else 0.0}
+
+
+ARRIVAL_TERMS = ("delivered", "undecodable", "malformed_before_decode", "inbox_dropped",
+                 "left_at_stop")
+
+
+def accounts(stats_dir: Path) -> dict[str, dict[str, Any]]:
+    """Per process (stats file name) of a run: its messages arrived, used, dropped by cause,
+    and whether every arrival is accounted (`balanced`: arrived = the sum of ARRIVAL_TERMS,
+    each counted where it happened, shoal/node.py)."""
+    out: dict[str, dict[str, Any]] = {}
+    for path in sorted(Path(stats_dir).glob("*.json")):
+        s = json.loads(path.read_text())
+        if "arrived" not in s:
+            continue  # the launcher: no Node
+        total = {k: sum(s.get(k, {}).values()) for k in ("arrived", *ARRIVAL_TERMS)}
+        rejected = sum(n for by_cls in s.get("rejected", {}).values() for n in by_cls.values())
+        out[path.stem] = {
+            **total, "rejected": rejected, "used": total["delivered"] - rejected,
+            "dropped": total["arrived"] - total["delivered"] + rejected,
+            "balanced": total["arrived"] == sum(total[k] for k in ARRIVAL_TERMS),
+            "by_class": {k: s.get(k, {}) for k in ("arrived", *ARRIVAL_TERMS)},
+            "rejected_by_reason": s.get("rejected", {}),
+            "published": s.get("published", {}),
+        }
+    return out
+
+
+def two_vehicle_scenario(source: Path, dest: Path) -> Path:
+    """`source` with only its first two vehicles (a fleet of 5 processes and the launcher)."""
+    import tomllib
+
+    import tomli_w
+
+    sc = tomllib.loads(Path(source).read_text())
+    sc["vehicles"] = sc["vehicles"][:2]
+    dest.write_text(tomli_w.dumps(sc))
+    return dest
