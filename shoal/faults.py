@@ -9,6 +9,12 @@ and `Schedule` turns process faults into timed actions for the launcher (sim tim
     partition cut every link between `groups` (lists of vehicle ids) for [at, at + duration)
     target_link  cut the target links of `vehicles` (default all) for [at, at + duration)
     loss      replace the loss model of `links` (fnmatch patterns, default all) for the interval
+    router_link  cut the link between the two routers (`shoal run --routers 2`) for
+              [at, at + duration)
+
+A router (`router`, `router-2`) may be killed, never frozen; it is always restarted, and its
+`restart_after` is wall time (the launcher, a client of the routers, sees no clock while one
+is down; docs/deployment.md, "Losing a router").
 """
 
 from __future__ import annotations
@@ -20,16 +26,19 @@ from typing import Any
 
 from shoal.errors import ScenarioError
 
-KINDS = ("kill", "freeze", "partition", "target_link", "loss")
+KINDS = ("kill", "freeze", "partition", "target_link", "loss", "router_link")
 KEYS = {
     "kill": {"kind", "process", "at", "restart_after"},
     "freeze": {"kind", "process", "at", "duration"},
     "partition": {"kind", "at", "duration", "groups"},
     "target_link": {"kind", "at", "duration", "vehicles"},
     "loss": {"kind", "at", "duration", "links", "loss"},
+    "router_link": {"kind", "at", "duration"},
 }
 CUT = {"model": "bernoulli", "p": 1.0}
 RESTART_ROLES = ("agent", "supervisor", "recorder", "bridge")
+ROUTERS = ("router", "router-2")  # killed and always restarted (never by the [restart] policy)
+LAUNCHER_KINDS = ("kill", "freeze", "router_link")  # carried out by the launcher
 
 
 @dataclass(frozen=True)
@@ -48,6 +57,8 @@ class Fault:
             d["process"] = self.process
         if self.kind != "kill":
             d["duration"] = self.duration
+        elif self.restart_after is not None:
+            d["restart_after"] = self.restart_after
         if self.links:
             d["links"] = list(self.links)
         if self.loss:
@@ -70,10 +81,14 @@ def _process(key: str, v: Any, ids: list[int], kind: str) -> str:
         raise ScenarioError(key, "the world owns the clock and cannot be killed or frozen")
     if v in ("supervisor", "recorder", "bridge"):
         return v
+    if v in ROUTERS:
+        if kind != "kill":
+            raise ScenarioError(key, f"a router can be killed (and is restarted), not {kind}")
+        return v
     role, _, ident = v.partition("-")
     if role != "agent" or not ident.isdigit():
         raise ScenarioError(key, f"unknown process {v!r}: expected agent-<id>, supervisor, "
-                                 "recorder or bridge")
+                                 "recorder, bridge, router or router-2")
     if int(ident) not in ids:
         raise ScenarioError(key, f"no vehicle {ident} in the scenario (ids {ids})")
     return v
@@ -115,6 +130,8 @@ def parse_fault(table: Any, key: str, ids: list[int]) -> Fault:
     duration = _number(f"{key}.duration", table["duration"])
     if duration <= 0:
         raise ScenarioError(f"{key}.duration", "must be positive")
+    if kind == "router_link":
+        return Fault(kind, at, process="router-2", duration=duration)
     if kind == "freeze":
         if "process" not in table:
             raise ScenarioError(f"{key}.process", "missing")
@@ -179,8 +196,9 @@ def restart_policy(scenario: dict[str, Any], role: str) -> bool:
 class Action:
     t: float
     seq: int
-    what: str = field(compare=False)  # kill | restart | stop | cont
+    what: str = field(compare=False)  # kill | restart | stop | cont | cut | mend
     process: str = field(compare=False)
+    delay: float = field(default=0.0, compare=False)  # a router's kill: wall s to its restart
 
 
 class Schedule:
@@ -190,7 +208,10 @@ class Schedule:
         self.actions: list[Action] = []
         delay = float(scenario["restart"]["delay_s"])
         for f in faults:
-            if f.kind == "kill":
+            if f.kind == "kill" and f.process in ROUTERS:
+                self._add(f.at, "kill", f.process,
+                          delay if f.restart_after is None else f.restart_after)
+            elif f.kind == "kill":
                 self._add(f.at, "kill", f.process)
                 if restart_policy(scenario, f.process.split("-")[0]):
                     self._add(f.at + (delay if f.restart_after is None else f.restart_after),
@@ -198,10 +219,13 @@ class Schedule:
             elif f.kind == "freeze":
                 self._add(f.at, "stop", f.process)
                 self._add(f.at + f.duration, "cont", f.process)
+            elif f.kind == "router_link":
+                self._add(f.at, "cut", f.process)
+                self._add(f.at + f.duration, "mend", f.process)
         self.actions.sort()
 
-    def _add(self, t: float, what: str, process: str) -> None:
-        self.actions.append(Action(t, len(self.actions), what, process))
+    def _add(self, t: float, what: str, process: str, delay: float = 0.0) -> None:
+        self.actions.append(Action(t, len(self.actions), what, process, delay))
 
     def due(self, t: float) -> list[Action]:
         out = []

@@ -6,9 +6,11 @@ Processes (each its own OS process, own process group, log in RUN_DIR/logs/<name
 live Foxglove bridge). Default topology: peers on 127.0.0.1, everyone connects to the world's
 listening port and Zenoh gossip links the rest; `--router` starts a Python Zenoh router and
 every other process is its client, authenticated with per-run credentials and limited by access
-control generated from the scenario (shoal/security.py). Faults (`[[faults]]`, `--fault`) are
-injected at sim time and killed processes restarted by the `[restart]` policy (shoal/faults.py,
-docs/faults.md).
+control generated from the scenario (shoal/security.py); `--routers 2` starts a second router,
+connected to the first through a relay the `router_link` fault can cut (shoal/router_link.py),
+and splits the processes between them as two hosts would (docs/deployment.md). Faults
+(`[[faults]]`, `--fault`) are injected at sim time and killed processes restarted by the
+`[restart]` policy (shoal/faults.py, docs/faults.md); a killed router is always restarted.
 """
 
 from __future__ import annotations
@@ -34,11 +36,21 @@ from proto import Clock, DecodeError, FleetControl, Keys, decode, encode
 from shoal import scenario as scenario_mod
 from shoal import security
 from shoal.errors import ShoalError
-from shoal.faults import Action, Schedule, faults_from_scenario, link_overrides, parse_cli_fault
+from shoal.faults import (
+    LAUNCHER_KINDS,
+    ROUTERS,
+    Action,
+    Schedule,
+    faults_from_scenario,
+    link_overrides,
+    parse_cli_fault,
+)
 from shoal.mavlink.geo import origin_of, parse_origin
 from shoal.net import links_from_scenario
-from shoal.node import INCARNATION_ENV
-from shoal.summary import RunData, write_summary
+from shoal.node import INCARNATION_ENV, json_default
+from shoal.router_link import LinkRelay
+from shoal.summary import RunData, build_summary
+from shoal.summary_router import outage_summary
 from shoal.transport import ZenohBus, ZenohOptions, free_port
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "default.toml"
@@ -46,6 +58,7 @@ AGENT_EXIT_GRACE_S = 15.0
 STOP_GRACE_S = 20.0
 RESTART_UP_TIMEOUT_S = 15.0  # wall s the clock waits for a restarted process's token
 RESTART_UP_RETRIES = 2  # a restarted process not up by then is killed and started again
+ROUTER_PAUSE_TIMEOUT_S = 5.0  # lockstep: wall s to see the clock held before a router is killed
 
 
 FINAL_GRACE_S = 2.0  # wall s between an agent's exit on the final Clock and the launcher's view
@@ -68,29 +81,30 @@ class Child:
     frozen: bool = False
     incarnation: int = 0
     history: list[dict[str, Any]] = field(default_factory=list)  # earlier incarnations
+    home: str = ""  # two routers: the router this process is a client of
 
     @property
     def name(self) -> str:
         return self.role + (f"-{self.ident}" if self.ident else "")
 
-    def start(self) -> None:
+    def start(self, extra: list[str] | None = None) -> None:
         self.log.parent.mkdir(parents=True, exist_ok=True)
         env = {**os.environ, INCARNATION_ENV: str(self.incarnation)}
         with open(self.log, "wb") as fh:
-            self.proc = subprocess.Popen(self.argv, stdout=fh, stderr=subprocess.STDOUT,
-                                         stdin=subprocess.DEVNULL, start_new_session=True,
-                                         env=env)
+            self.proc = subprocess.Popen([*self.argv, *(extra or [])], stdout=fh,
+                                         stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                         start_new_session=True, env=env)
 
     def signal_group(self, sig: int) -> None:
         if self.proc and self.proc.poll() is None:
             os.killpg(self.proc.pid, sig)
 
-    def restart(self) -> None:
+    def restart(self, extra: list[str] | None = None) -> None:
         """A new incarnation: own log (logs/<name>@<n>.log) and own stats/series files."""
         self.history.append(self.record())
         self.incarnation += 1
         self.log = self.log.with_name(f"{self.name}@{self.incarnation}.log")
-        self.start()
+        self.start(extra)
         # only now: until self.proc is the new process, the old one's exit is an injected one
         self.injected = self.frozen = False
 
@@ -118,6 +132,8 @@ class Child:
                "exit_code": self.proc.returncode if self.proc else None}
         if self.incarnation or self.injected:
             out.update(incarnation=self.incarnation, fault_killed=self.injected)
+        if self.home:
+            out["router"] = self.home
         return out
 
     def records(self) -> list[dict[str, Any]]:
@@ -133,6 +149,7 @@ class RunOptions:
     mode: str | None = None
     out: Path | None = None
     router: bool = False
+    routers: int = 1  # router topology: 1, or 2 routers connected to each other
     connect: list[str] = field(default_factory=list)
     listen: list[str] = field(default_factory=list)
     mavlink: str | None = None
@@ -203,6 +220,7 @@ class Launcher:
         self.scenario["faults"] += [parse_cli_fault(f) for f in opts.faults]
         try:
             self.faults = faults_from_scenario(self.scenario)
+            self.check_topology()
         except scenario_mod.ScenarioError as exc:
             raise exc.in_file(str(opts.scenario)) from None
         self.run_id, self.run_dir = make_run_dir(self.scenario["name"], opts.out)
@@ -213,7 +231,7 @@ class Launcher:
         run_scenario["network"]["overrides"] = [*self.scenario["network"]["overrides"],
                                                 *link_overrides(self.faults)]
         run_scenario["faults"] = [t for t, f in zip(self.scenario["faults"], self.faults,
-                                                    strict=True) if f.kind in ("kill", "freeze")]
+                                                    strict=True) if f.kind in LAUNCHER_KINDS]
         links_from_scenario(run_scenario)  # what the agents will build must be valid
         scenario_mod.dump(run_scenario, self.scenario_file)
         self.schedule = Schedule(self.faults, self.scenario)
@@ -231,6 +249,24 @@ class Launcher:
         self.progress_t = 0.0
         self.final = False  # the world's final Clock was seen
         self.lost_bridge: Child | None = None  # the bridge, once it died mid-run
+        self.progress_wall = time.monotonic()  # wall time the last Clock arrived
+        self.router_ports: dict[str, int] = {}  # router name -> its port on 127.0.0.1
+        self.link: LinkRelay | None = None  # two routers: router-2 -> router, cuttable
+        self.outage: dict[str, Any] | None = None  # the router outage under way
+        self.outages: list[dict[str, Any]] = []  # router kills and link cuts, when over
+        self.clock_held = 0  # paused Clocks seen since our last pause
+
+    def check_topology(self) -> None:
+        """Router faults need the routers: a clear error before anything starts."""
+        routers = ROUTERS[:self.opts.routers] if self.opts.router else ()
+        for i, f in enumerate(self.faults):
+            if f.kind == "kill" and f.process in ROUTERS and f.process not in routers:
+                raise scenario_mod.ScenarioError(
+                    f"faults[{i}].process", f"no {f.process} in this run (shoal run --router "
+                    "starts router, --routers 2 router-2 too)")
+            if f.kind == "router_link" and len(routers) < 2:
+                raise scenario_mod.ScenarioError(
+                    f"faults[{i}].kind", "router_link needs two routers (shoal run --routers 2)")
 
     # --- topology ---
     def zenoh_args(self, port: int) -> tuple[list[str], list[str]]:
@@ -242,53 +278,106 @@ class Launcher:
             return [], ["--zenoh-mode", "client", "--connect", local] + extra
         return ["--listen", local] + extra, ["--connect", local] + extra
 
-    def child(self, role: str, ident: int, args: list[str], user: str | None = None) -> Child:
+    def child(self, role: str, ident: int, args: list[str], user: str | None = None,
+              home: str = "") -> Child:
         if self.creds is not None and role != "router":
             args = [*args, *self.creds.user_args(user or (f"{role}-{ident}" if ident
                                                           else role))]
         argv = [sys.executable, "-m", "shoal", *args]
         name = role + (f"-{ident}" if ident else "")
-        c = Child(role, ident, argv, self.run_dir / "logs" / f"{name}.log")
+        c = Child(role, ident, argv, self.run_dir / "logs" / f"{name}.log",
+                  home=home if self.opts.routers > 1 else "")
         self.children.append(c)
         return c
+
+    def far_agents(self) -> set[int]:
+        """Two routers: the second half of the vehicles (by scenario order) are router-2's
+        clients; everyone else (world, recorder, supervisor, bridges, the launcher, the first
+        half) is the router's."""
+        ids = scenario_mod.vehicle_ids(self.scenario)
+        return set(ids[(len(ids) + 1) // 2:]) if self.opts.routers > 1 else set()
+
+    def plan_routers(self, port: int) -> dict[str, list[str]]:
+        """Add the router(s) to the plan: ports, credentials, one dictionary and access
+        control per router (shoal/security.py). Returns each router's client arguments."""
+        extra = [a for ep in self.opts.connect for a in ("--connect", ep)]
+        extra += [a for ep in self.opts.listen for a in ("--listen", ep)]
+        names = ROUTERS[:self.opts.routers]
+        self.router_ports = {"router": port}
+        args = {"router": ["router", "--listen", f"tcp/127.0.0.1:{port}"]}
+        zids = {name: security.router_zid() for name in names}
+        if len(names) > 1:
+            self.router_ports["router-2"] = free_port()
+            self.link = LinkRelay(port)
+            args["router-2"] = ["router", "--listen",
+                                f"tcp/127.0.0.1:{self.router_ports['router-2']}",
+                                "--connect", f"tcp/127.0.0.1:{self.link.port}"]
+        for name in names:
+            args[name] += ["--id", zids[name]]
+        if self.opts.auth:
+            bridges = bool(self.opts.mavlink) or self.opts.foxglove is not None
+            users = security.fleet_users(scenario_mod.vehicle_ids(self.scenario), bridges)
+            far = [f"agent-{v}" for v in sorted(self.far_agents())]
+            near = [u for u in users if u not in far]
+            self.creds = security.prepare(self.run_dir, users + list(names[1:]),
+                                          self.opts.credentials)
+            if len(names) == 1:
+                acls = {"router": security.acl_config(self.run_id, users)}
+            else:  # each router its own users, and the other router for the users behind it
+                security.write_dictionary(self.creds.dictionary_file, self.creds,
+                                          near + ["router-2"])
+                security.write_dictionary(self.creds.directory / "dictionary-2", self.creds, far)
+                acls = {"router": security.acl_config(
+                            self.run_id, near, [("router-2", {"usernames": ["router-2"]}, far)]),
+                        "router-2": security.acl_config(
+                            self.run_id, far, [("router", {"zids": [zids["router"]]}, near)])}
+                args["router-2"] += ["--user", "router-2", "--password-file",
+                                     str(self.creds.password_file("router-2"))]
+            for name in names:
+                suffix = "" if name == "router" else "-2"
+                security.write_acl(self.run_dir / f"acl{suffix}.json", acls[name])
+                args[name] += ["--dictionary-file",
+                               str(self.creds.directory / f"dictionary{suffix}"),
+                               "--acl-file", str(self.run_dir / f"acl{suffix}.json")]
+        for name in names:
+            self.child("router", 0 if name == "router" else 2, args[name])
+        return {name: ["--zenoh-mode", "client", "--connect",
+                       f"tcp/127.0.0.1:{self.router_ports[name]}", *extra] for name in names}
 
     def plan(self) -> None:
         port = self.port = free_port()
         first, rest = self.zenoh_args(port)
+        far_rest = rest
         common = ["--run", self.run_id, "--scenario", str(self.scenario_file),
                   "--run-dir", str(self.run_dir)]
         if self.opts.router:
-            router_args = ["router", "--listen", f"tcp/127.0.0.1:{port}"]
-            if self.opts.auth:
-                bridges = bool(self.opts.mavlink) or self.opts.foxglove is not None
-                users = security.fleet_users(scenario_mod.vehicle_ids(self.scenario), bridges)
-                self.creds = security.prepare(self.run_dir, users, self.opts.credentials)
-                security.write_acl(self.run_dir / "acl.json",
-                                   security.acl_config(self.run_id, users))
-                router_args += ["--dictionary-file", str(self.creds.dictionary_file),
-                                "--acl-file", str(self.run_dir / "acl.json")]
-            self.child("router", 0, router_args)
-            first = rest
+            clients = self.plan_routers(port)
+            first = rest = clients["router"]
+            far_rest = clients.get("router-2", rest)
         waits = ["--wait-for", "recorder/0", "--wait-for", "supervisor/0"]
         if self.opts.mavlink:
             waits += ["--wait-for", "bridge/mavlink"]
         if self.opts.foxglove is not None:
             waits += ["--wait-for", "bridge/foxglove"]
-        self.child("world", 0, ["world", *common, *first, *waits])
-        self.child("recorder", 0, ["recorder", *common, *rest])
-        self.child("supervisor", 0, ["supervisor", *common, *rest])
+        self.child("world", 0, ["world", *common, *first, *waits], home="router")
+        self.child("recorder", 0, ["recorder", *common, *rest], home="router")
+        self.child("supervisor", 0, ["supervisor", *common, *rest], home="router")
+        far = self.far_agents()
         for vid in scenario_mod.vehicle_ids(self.scenario):
-            self.child("agent", vid, ["agent", "--id", str(vid), *common, *rest])
+            self.child("agent", vid, ["agent", "--id", str(vid), *common,
+                                      *(far_rest if vid in far else rest)],
+                       home="router-2" if vid in far else "router")
         if self.opts.mavlink:
             from shoal.commands.bridge import bridge_argv
 
-            self.child("bridge", 0, [*bridge_argv(self.opts.mavlink), *common, *rest])
+            self.child("bridge", 0, [*bridge_argv(self.opts.mavlink), *common, *rest],
+                       home="router")
         if self.opts.foxglove is not None:
             from shoal.commands.bridge import foxglove_argv
 
             # the bridges' user: control and events, tokens alive/bridge/* (shoal/security.py)
             self.child("foxglove", 0, [*foxglove_argv(self.opts.foxglove), *common, *rest],
-                       user="bridge")
+                       user="bridge", home="router")
         self.watch_opts = ZenohOptions(
             mode="client" if self.opts.router else "peer",
             connect=[f"tcp/127.0.0.1:{port}", *self.opts.connect],
@@ -308,6 +397,8 @@ class Launcher:
         except DecodeError:
             return
         self.progress_t = msg.t
+        self.progress_wall = time.monotonic()
+        self.clock_held += msg.paused
         due = self.schedule.due(msg.t) if not msg.final else []
         if due and self.watcher is not None:
             for action in due:
@@ -343,6 +434,9 @@ class Launcher:
                  "process": action.process}
         if c is None or c.proc is None:
             entry["skipped"] = "no such process in this run"
+        elif action.what in ("kill", "cut", "mend") and c.role == "router":
+            if self.router_fault(action, c, watcher, entry):
+                return
         elif action.what == "kill":
             entry["pid"] = c.proc.pid
             c.injected = True
@@ -365,6 +459,111 @@ class Launcher:
             c.signal_group(signal.SIGSTOP if action.what == "stop" else signal.SIGCONT)
             c.frozen = action.what == "stop"
         self.fault_log.append(entry)
+
+    # --- router faults (docs/deployment.md, "Losing a router") ---
+    def sim_now(self) -> float:
+        """Sim time now as the launcher knows it: the last Clock's, plus (realtime) the wall
+        time since, which is the world's schedule while no Clock reaches the launcher."""
+        if self.run_lockstep():
+            return self.progress_t
+        return self.progress_t + time.monotonic() - self.progress_wall
+
+    def router_fault(self, action: Action, c: Child, watcher: ZenohBus,
+                     entry: dict[str, Any]) -> bool:
+        """Start a router kill or a link cut (`mend` ends a cut). Returns True if the fault
+        log entry is written later (a kill in lockstep waits for the clock to hold)."""
+        if action.what == "mend":
+            self.link.mend()
+            if self.outage is not None and self.outage["kind"] == "router_link":
+                self.outage.update(phase="rejoining", deadline=time.monotonic()
+                                   + RESTART_UP_TIMEOUT_S)
+            return False
+        if self.outage is not None:
+            entry["skipped"] = "another router outage is under way"
+            return False
+        self.outage = {"kind": "router_kill" if action.what == "kill" else "router_link",
+                       "process": c.name, "at": action.t, "t": round(self.progress_t, 3),
+                       "expect": set(self.alive), "entry": entry, "child": c,
+                       "delay": action.delay}
+        if action.what == "cut":
+            self.link.cut()
+            self.outage.update(phase="down", wall=time.monotonic())
+            return False
+        if self.run_lockstep():  # sim time holds while the router is down
+            self.clock_held = 0
+            self.control(watcher, "pause")
+            self.outage.update(phase="pausing",
+                               deadline=time.monotonic() + ROUTER_PAUSE_TIMEOUT_S)
+            return True
+        self.kill_router()
+        return True
+
+    def kill_router(self) -> None:
+        """SIGKILL the router and start its next incarnation at once, which opens its session
+        `delay` wall s later (`--open-at`): the outage is the delay, not the delay plus the
+        interpreter's start-up (1.6 s on a loaded 2-core machine)."""
+        o = self.outage
+        c: Child = o["child"]
+        o["entry"].update(t=round(self.progress_t, 3), pid=c.proc.pid)
+        c.injected = True
+        c.signal_group(signal.SIGKILL)
+        c.proc.wait()
+        o.update(phase="down", wall=time.monotonic(), t=round(self.progress_t, 3))
+        self.fault_log.append(o["entry"])
+        c.restart(["--open-at", f"{time.time() + o['delay']:.3f}"])
+        self.write_processes()
+        o["deadline"] = o["wall"] + o["delay"] + RESTART_UP_TIMEOUT_S
+
+    def service_router(self, watcher: ZenohBus) -> None:
+        """Carry a router outage through its phases: pausing (lockstep: the clock must hold
+        first, two paused Clocks, at most ROUTER_PAUSE_TIMEOUT_S, counted `router_pause`),
+        down (until the new router listens, or the cut is mended), rejoining (until every
+        liveliness token seen before the fault is back, at most RESTART_UP_TIMEOUT_S, else
+        `up_timeout`, counted), then the clock resumes and the outage is reported."""
+        o = self.outage
+        if o is None:
+            return
+        now = time.monotonic()
+        if o["phase"] == "pausing":
+            # the world's second paused Clock: what it put before holding (the last tick's
+            # TickRecord goes out after the first) has passed the router
+            if self.clock_held >= 2 or now > o["deadline"]:
+                if self.clock_held < 2:
+                    self.wait_timeouts["router_pause"] += 1
+                self.kill_router()
+            return
+        c: Child = o["child"]
+        if o["phase"] == "down" and o["kind"] == "router_kill":
+            if c.proc.poll() is not None:
+                return  # died on its own: failed_child reports it
+            with socket.socket() as sock:
+                if sock.connect_ex(("127.0.0.1", self.router_ports[c.name])) != 0:
+                    if now > o["deadline"]:
+                        self.wait_timeouts["router_listening"] += 1
+                        o["phase"] = "rejoining"
+                    return
+            o.update(phase="rejoining", listening_s=round(now - o["wall"], 3),
+                     deadline=now + RESTART_UP_TIMEOUT_S)
+            self.fault_log.append({"t": round(self.sim_now(), 3), "action": "restart",
+                                   "process": c.name, "incarnation": c.incarnation,
+                                   "pid": c.proc.pid})
+        if o["phase"] != "rejoining":
+            return
+        missing = o["expect"] - self.alive
+        if missing and now <= o["deadline"]:
+            return
+        self.fault_log.append({"t": round(self.sim_now(), 3),
+                               "action": "up_timeout" if missing else "up",
+                               "process": c.name, "incarnation": c.incarnation})
+        row = {k: o[k] for k in ("kind", "process", "at", "t")}
+        row.update(t_back=round(self.sim_now(), 3), wall_s=round(now - o["wall"], 3),
+                   missing=sorted(missing))
+        if "listening_s" in o:
+            row["listening_s"] = o["listening_s"]
+        self.outages.append(row)
+        self.outage = None
+        if self.paused_by_us and not self.waiting_up:
+            self.control(watcher, "resume")
 
     def run_lockstep(self) -> bool:
         return self.scenario["run"]["mode"] == "lockstep"
@@ -404,7 +603,7 @@ class Launcher:
                 del self.waiting_up[key]
                 self.fault_log.append({"t": round(self.progress_t, 3), "action": "up_timeout",
                                        "process": c.name, "incarnation": c.incarnation})
-        if self.paused_by_us and not self.waiting_up:
+        if self.paused_by_us and not self.waiting_up and self.outage is None:
             self.control(watcher, "resume")
         return None
 
@@ -420,8 +619,15 @@ class Launcher:
              "wait_timeouts": dict(self.wait_timeouts)}, indent=1))
 
     def write_fault_log(self) -> None:
+        if self.outage is not None and "wall" in self.outage:  # still under way at the end
+            o = self.outage
+            self.outages.append({**{k: o[k] for k in ("kind", "process", "at", "t")},
+                                 "t_back": None, "wall_s": None,
+                                 "missing": sorted(o["expect"] - self.alive)})
+            self.outage = None
         (self.run_dir / "faults.json").write_text(json.dumps(
-            {"planned": [f.as_dict() for f in self.faults], "log": self.fault_log}, indent=1))
+            {"planned": [f.as_dict() for f in self.faults], "log": self.fault_log,
+             "outages": self.outages}, indent=1))
 
     def show_progress(self, wall0: float, last: list[float]) -> None:
         """A progress line on stderr (stdout keeps the results): sim time, percent, speed and
@@ -519,6 +725,7 @@ class Launcher:
                 failure = self.failed_child(False) or self.service_faults(watcher)
                 if failure:
                     break
+                self.service_router(watcher)
                 self.show_progress(wall0, last)
                 self.pump(0.2)
             if failure is None and world.proc.returncode not in (0, None):
@@ -537,6 +744,8 @@ class Launcher:
             if watcher is not None:
                 self.watcher = None
                 watcher.close()
+            if self.link is not None:
+                self.link.close()
         wall = time.monotonic() - wall0
         self.write_fault_log()
         self.write_stats()
@@ -545,7 +754,10 @@ class Launcher:
 
             recover(self.run_dir)
         records = [r for c in self.children for r in c.records()]
-        summary = write_summary(RunData.load(self.run_dir, self.scenario, records, wall))
+        data = RunData.load(self.run_dir, self.scenario, records, wall)
+        summary = {**build_summary(data), **outage_summary(data)}
+        (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=2,
+                                                              default=json_default))
         self.summary = summary
         if interrupted:
             print(f"shoal run: interrupted; partial results in {self.run_dir}", file=sys.stderr)

@@ -14,7 +14,13 @@ here from the scenario, decides which user may put on which key (default deny):
 Everyone may subscribe and query under shoal/<run>/**; each user may declare only its own
 liveliness token (world alive/world/0, agent-<id> alive/agent/<id>, supervisor, recorder, bridge
 alive/bridge/mavlink or foxglove): agent 1 cannot make the fleet believe vehicle 2 is alive.
-The router forwards (egress) every put and token. Credentials are generated per run
+The router forwards (egress) every put and token.
+
+Two routers (`shoal run --routers 2`, docs/deployment.md): each has its own dictionary and
+access control for its own clients; router-2 authenticates at the router as user `router-2`,
+which may put and declare what the users behind it may (and nothing else), and router-2 admits
+from the router (named by its pinned Zenoh id, the endpoint router-2 chose to connect to) what
+the router's users may. Credentials are generated per run
 (secrets.token_urlsafe) into RUN_DIR/credentials/ (directory 0700, files 0600) or read from a
 `user:password` file.
 """
@@ -68,8 +74,20 @@ def token_keys(user: str, run: str) -> list[str]:
     return [f"{root}/{k}" for k in own]
 
 
-def acl_config(run: str, users: list[str]) -> dict[str, Any]:
-    """The router's `access_control` table (Zenoh 1.x shape)."""
+def router_zid() -> str:
+    """A Zenoh id for a router, pinned so the other router's access control can name it:
+    32 hex digits, the first never 0 (Zenoh writes ids without leading zeros)."""
+    return format(secrets.randbits(127) | 1 << 126, "032x")
+
+
+# another router: (subject id, Zenoh subject such as {"usernames": [...]} or {"zids": [...]},
+# the users whose puts and tokens come through it)
+Peer = tuple[str, dict[str, Any], list[str]]
+
+
+def acl_config(run: str, users: list[str], peers: list[Peer] | None = None) -> dict[str, Any]:
+    """A router's `access_control` table (Zenoh 1.x shape) for its own `users` and the
+    routers it is linked to (`peers`)."""
     root = f"shoal/{run}/**"
     rules: list[dict[str, Any]] = [
         {"id": "fleet-declare", "permission": "allow", "flows": ["ingress", "egress"],
@@ -90,6 +108,19 @@ def acl_config(run: str, users: list[str]) -> dict[str, Any]:
             own_rules.append(f"token-{u}")
         subjects.append({"id": f"user-{u}", "usernames": [u]})
         policies.append({"rules": own_rules, "subjects": [f"user-{u}"]})
+    for name, subject, behind in peers or []:
+        puts = sorted({k for u in behind for k in put_keys(u, run)})
+        tokens = sorted({k for u in behind for k in token_keys(u, run)})
+        rules.append({"id": f"put-{name}", "permission": "allow", "flows": ["ingress"],
+                      "messages": ["put"], "key_exprs": puts})
+        own_rules = [f"put-{name}"]
+        if tokens:
+            rules.append({"id": f"token-{name}", "permission": "allow", "flows": ["ingress"],
+                          "messages": ["liveliness_token"], "key_exprs": tokens})
+            own_rules.append(f"token-{name}")
+        subjects.append({"id": f"router-{name}", **subject})
+        policies[0]["subjects"].append(f"router-{name}")
+        policies.append({"rules": own_rules, "subjects": [f"router-{name}"]})
     return {"enabled": True, "default_permission": "deny", "rules": rules,
             "subjects": subjects, "policies": policies}
 
@@ -160,6 +191,11 @@ def prepare(run_dir: Path, users: list[str], source: Path | None) -> FleetCreden
     for u, p in passwords.items():
         _write_private(creds.password_file(u), p + "\n")
     return creds
+
+
+def write_dictionary(path: Path, creds: FleetCredentials, users: list[str]) -> None:
+    """A router's dictionary: the `user:password` lines of the users it admits."""
+    _write_private(path, "".join(f"{u}:{creds.passwords[u]}\n" for u in users))
 
 
 def write_acl(path: Path, acl: dict[str, Any]) -> None:

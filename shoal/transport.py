@@ -63,7 +63,10 @@ def zenoh_config(opts: ZenohOptions) -> zenoh.Config:
         "listen/endpoints": listen,
         "connect/endpoints": opts.connect,
         "connect/timeout_ms": 10000 if opts.connect else -1,
-        "connect/retry": {"period_init_ms": 50, "period_max_ms": 1000,
+        # a lost router (or router link) is retried every 250 ms at most: once it is back, a
+        # client is on it again within 0.25 s, a small part of the 5 s an agent waits for the
+        # world's token before it gives up (agents/process.py; docs/deployment.md)
+        "connect/retry": {"period_init_ms": 50, "period_max_ms": 250,
                           "period_increase_factor": 2},
         # a silent peer is dropped after the lease: 5 s (keep-alive every 1.25 s) rides out a
         # CPU-starved 2-core machine running a 13-process fleet; the default is 10 s

@@ -1,4 +1,11 @@
-"""`shoal router --listen tcp/127.0.0.1:7447`: a Zenoh router in Python (no zenohd needed)."""
+"""`shoal router --listen tcp/127.0.0.1:7447`: a Zenoh router in Python (no zenohd needed).
+
+A second router connects to the first (`--connect`, authenticated with `--user` and
+`--password-file` against the first's dictionary) and may pin its Zenoh id (`--id`) so the
+other's access control can name it (docs/deployment.md). `--open-at T`: start up now, open
+the session at wall-clock time T (UNIX s; the launcher's restart of a killed router: the
+outage is its restart_after, not that plus the interpreter's start-up).
+"""
 
 from __future__ import annotations
 
@@ -8,9 +15,10 @@ import os
 import signal
 import sys
 import threading
+import time
 
 from shoal.security import router_extra
-from shoal.transport import ZenohOptions, zenoh_config
+from shoal.transport import ZenohOptions, password_for, zenoh_config
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -24,6 +32,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="user:password lines: authenticate every session (Zenoh usrpwd)")
     p.add_argument("--acl-file", metavar="FILE",
                    help="JSON Zenoh access_control table (shoal run --router writes one)")
+    p.add_argument("--id", metavar="HEX", help="this router's Zenoh id (up to 32 hex digits)")
+    p.add_argument("--user", help="user name to authenticate with at the routers it connects to")
+    p.add_argument("--password-file", metavar="FILE", help="the password of --user")
+    p.add_argument("--open-at", type=float, default=0.0, metavar="T",
+                   help="open the session at wall-clock time T (UNIX seconds; default now)")
     p.set_defaults(func=_run)
 
 
@@ -40,13 +53,30 @@ def _run(args: argparse.Namespace) -> int:
     extra = router_extra(args.dictionary_file, acl) if args.dictionary_file else {}
     if acl is not None and not args.dictionary_file:
         extra = {"access_control": acl}
+    if args.id:
+        extra["id"] = args.id
+    password = None
+    if args.password_file:
+        try:
+            password = password_for(open(args.password_file).read(), args.user)
+        except (OSError, ValueError) as exc:
+            print(f"router: cannot read --password-file {args.password_file}: {exc}",
+                  file=sys.stderr)
+            return 2
     opts = ZenohOptions(mode="router", listen=args.listen or ["tcp/127.0.0.1:7447"],
-                        connect=args.connect, extra=extra)
+                        connect=args.connect, user=args.user, password=password, extra=extra)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     try:
-        session = zenoh.open(zenoh_config(opts))
+        conf = zenoh_config(opts)
+    except Exception as exc:
+        print(f"router: bad configuration: {exc}", file=sys.stderr, flush=True)
+        return 2
+    if stop.wait(max(0.0, args.open_at - time.time())):
+        return 0
+    try:
+        session = zenoh.open(conf)
     except Exception as exc:
         print(f"router: cannot start: {exc}", file=sys.stderr, flush=True)
         return 1

@@ -24,6 +24,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="override a scenario key, e.g. world.current=[0,0] (repeatable)")
     p.add_argument("--router", action="store_true",
                    help="start a Zenoh router and connect every process to it as a client")
+    p.add_argument("--routers", type=int, default=None, choices=(1, 2), metavar="N",
+                   help="router topology with N routers (1 or 2): with 2, the second half of "
+                        "the vehicles are clients of router-2, connected to the first "
+                        "(docs/deployment.md); implies --router")
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="extra Zenoh endpoint every process connects to (multi-host)")
     p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
@@ -51,7 +55,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     opts = RunOptions(scenario=args.scenario, sets=args.sets, duration=args.duration,
-                      seed=args.seed, mode=args.mode, out=args.out, router=args.router,
+                      seed=args.seed, mode=args.mode, out=args.out,
+                      router=args.router or args.routers is not None, routers=args.routers or 1,
                       connect=args.connect, listen=args.listen, mavlink=args.mavlink,
                       foxglove=args.foxglove, origin=args.origin, quiet=args.quiet,
                       faults=args.faults, auth=args.auth, credentials=args.credentials)
