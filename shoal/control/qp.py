@@ -15,6 +15,7 @@ forgets them all.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from dataclasses import dataclass
@@ -39,6 +40,7 @@ _STATUS = {
 }
 
 
+_sum, _max, _isnan = np.add.reduce, np.maximum.reduce, math.isnan
 _WORKSPACES: dict[tuple, piqp.DenseSolver] = {}
 _MAX_WORKSPACES = 64
 
@@ -57,8 +59,12 @@ def solve_qp(P: np.ndarray, c: np.ndarray, G: np.ndarray | None = None,
     Rejected as "invalid_input" before piqp sees them: a wrong shape, a non-finite entry of P,
     c or G, a NaN bound (infinite bounds are allowed)."""
     t0 = time.perf_counter()
-    P = np.atleast_2d(np.asarray(P, float))
-    c = np.asarray(c, float).ravel()
+    P = np.asarray(P, float)
+    c = np.asarray(c, float)
+    if P.ndim != 2:
+        P = np.atleast_2d(P)
+    if c.ndim != 1:
+        c = c.ravel()
     n = c.size
     if P.shape != (n, n):
         return QPResult(None, "invalid_input", 0.0)
@@ -66,7 +72,9 @@ def solve_qp(P: np.ndarray, c: np.ndarray, G: np.ndarray | None = None,
     data = [P.ravel(), c]  # must be finite
     bounds = []  # may be +-inf, never NaN
     if G is not None:
-        G = np.atleast_2d(np.asarray(G, float))
+        G = np.asarray(G, float)
+        if G.ndim != 2:
+            G = np.atleast_2d(G)
         m = G.shape[0]
         if G.shape != (m, n):
             return QPResult(None, "invalid_input", 0.0)
@@ -76,17 +84,24 @@ def solve_qp(P: np.ndarray, c: np.ndarray, G: np.ndarray | None = None,
             return QPResult(None, "invalid_input", 0.0)
         data.append(G.ravel())
         bounds += [hu, hl]
-        kw.update(G=G, h_u=hu, h_l=hl)
-    for name, b in (("x_l", x_l), ("x_u", x_u)):
-        if b is not None:
-            b = np.asarray(b, float).ravel()
-            if b.shape != (n,):
-                return QPResult(None, "invalid_input", 0.0)
-            bounds.append(b)
-            kw[name] = b
-    # one check per kind on the concatenation: per-array checks cost more than the solve
-    if not np.isfinite(np.concatenate(data)).all() or (
-            bounds and np.isnan(np.concatenate(bounds)).any()):
+        kw["G"], kw["h_u"], kw["h_l"] = G, hu, hl
+    if x_l is not None:
+        x_l = np.asarray(x_l, float).ravel()
+        if x_l.shape != (n,):
+            return QPResult(None, "invalid_input", 0.0)
+        bounds.append(x_l)
+        kw["x_l"] = x_l
+    if x_u is not None:
+        x_u = np.asarray(x_u, float).ravel()
+        if x_u.shape != (n,):
+            return QPResult(None, "invalid_input", 0.0)
+        bounds.append(x_u)
+        kw["x_u"] = x_u
+    # one check per kind on the concatenation: per-array checks cost more than the solve;
+    # x * 0 is 0 for a finite x and NaN for +-inf or NaN, so one sum finds a non-finite datum,
+    # and a maximum is NaN iff a bound is
+    if _isnan(_sum(np.concatenate(data) * 0.0)) or (
+            bounds and _isnan(_max(np.concatenate(bounds), initial=-math.inf))):
         return QPResult(None, "invalid_input", 0.0)
     key = (threading.get_ident(), n, -1 if G is None else G.shape[0], eps_abs, eps_rel)
     solver = _WORKSPACES.pop(key, None)
@@ -108,7 +123,7 @@ def solve_qp(P: np.ndarray, c: np.ndarray, G: np.ndarray | None = None,
     name = _STATUS.get(status, "error")
     result = solver.result
     x = np.array(result.x, float)
-    if name == "solved" and not np.isfinite(x).all():
+    if name == "solved" and _isnan(_sum(x * 0.0)):  # a non-finite entry
         name = "error"
     iters = int(getattr(result.info, "iter", 0))
     return QPResult(x if name == "solved" else None, name, dt, iters)
