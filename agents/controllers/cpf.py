@@ -30,7 +30,7 @@ shared by the fleet); world.u_max bounds u.
 
 from __future__ import annotations
 
-from dataclasses import replace
+import math
 from typing import Any
 
 import numpy as np
@@ -127,8 +127,9 @@ class CooperativePathFollowing:
     def _estimate(self, n: Neighbour, t: float) -> tuple[NeighbourEstimate | None, float]:
         age = max(t - n.t, 0.0)
         gamma = n.gamma + n.gamma_dot * age
-        u = np.asarray(n.u, float)[:2]
-        x = np.asarray(n.pose, float)[:2] + u * age
+        u0, u1 = float(n.u[0]), float(n.u[1])
+        u = np.array([u0, u1])
+        x = np.array([float(n.pose[0]) + u0 * age, float(n.pose[1]) + u1 * age])
         stale = age > self.stale_after
         if n.id in self.paths:
             x_d, grad = self.paths[n.id].point(gamma), self.paths[n.id].tangent(gamma)
@@ -141,8 +142,8 @@ class CooperativePathFollowing:
         # message (the fleet shares [controller], so j's bounds are ours); no bound: thesis rows
         a, a_u = self.gains.accel_max, self.gains.u_accel_max
         est = NeighbourEstimate(n.id, x, u, gamma, float(n.gamma_dot), x_d, grad,
-                                theta_change=a * age if np.isfinite(a) else 0.0,
-                                u_change=a_u * age if np.isfinite(a_u) else 0.0)
+                                theta_change=a * age if math.isfinite(a) else 0.0,
+                                u_change=a_u * age if math.isfinite(a_u) else 0.0)
         if stale:
             # heard too long ago (docs/faults.md): anywhere within its reach of its last
             # position, moving toward us at its top speed; one-sided (it may not hear us)
@@ -152,7 +153,7 @@ class CooperativePathFollowing:
         return est, gamma
 
     def _update_overtake(self, outer: CpfSolution, priorities: dict[int, int],
-                         x_d: np.ndarray, obs: Observation,
+                         x_d: np.ndarray, grad: np.ndarray, obs: Observation,
                          estimates: list[NeighbourEstimate]) -> None:
         """Trapped (the gated outer QP has no solution, or active barrier rows push the
         virtual point both ways, the step before it has none): overtake the lowest-priority of the
@@ -168,13 +169,14 @@ class CooperativePathFollowing:
                     self.overtaken = None
             return
         near = RELEASE_DISTANCE * self.gains.safety_distance
-        closing, squeezed = closing_in(x_d, self.path.tangent(self.gamma), estimates, near)
+        closing, squeezed = closing_in(x_d, grad, estimates, near)
         cands = closing if squeezed else list(outer.active) if outer.fallback else []
         if cands:
             self.overtaken = min(cands, key=lambda j: priorities.get(j, -(10 ** 9)))
 
     def step(self, obs: Observation) -> ControlOutput:
         x = np.asarray(obs.pose, float)[:2]
+        x0, x1 = float(x[0]), float(x[1])
         x_d, grad = self.path.point(self.gamma), self.path.tangent(self.gamma)
         priorities = obs.priorities or self.desired
         # trapped-vehicle swap [ours] (docs/cpf.md): a neighbour that overtakes me counts as
@@ -196,17 +198,20 @@ class CooperativePathFollowing:
             nb = obs.neighbours[j]
             est, gamma_j = self._estimate(nb, obs.t)
             gammas.append(gamma_j)
-            x_j = np.asarray(nb.pose, float)[:2]
-            dists.append(float(np.hypot(*(x - x_j))))
+            dists.append(math.hypot(x0 - float(nb.pose[0]), x1 - float(nb.pose[1])))
             if est is None:
                 continue
             fresh = obs.t - nb.t <= self.stale_after
             if self.gated and fresh and self.shared:
                 pairs.append(est)  # (4.30s)/(4.27s) with its previous rate and command
                 # the gated rows (4.33)-(4.34) toward what j announced it wants
-                est = replace(est, theta=float(nb.extra.get("free_rate", est.theta)),
-                              u=np.array([nb.extra.get("free_ux", est.u[0]),
-                                          nb.extra.get("free_uy", est.u[1])]))
+                u0, u1 = est.u.tolist()
+                est = NeighbourEstimate(
+                    est.id, est.x, np.array([nb.extra.get("free_ux", u0),
+                                             nb.extra.get("free_uy", u1)]),
+                    est.gamma, float(nb.extra.get("free_rate", est.theta)), est.x_d, est.grad,
+                    est.mutual, est.consensus, est.theta_change, est.u_change,
+                    est.extra_distance)
             if j not in kept:
                 continue
             # j also implements the barrier toward i unless it has the higher known priority
@@ -235,10 +240,12 @@ class CooperativePathFollowing:
                                  self.u_prev, self.gains.u_max)
             relaxed["nominal_relaxed"] = float(outer.fallback) + float(nominal.fallback)
             trapped = outer
-            outer = replace(outer, value=shared.value, status=shared.status,
-                            solve_us=outer.solve_us + shared.solve_us, fallback=shared.fallback)
-            inner = replace(nominal, value=np.asarray(cmd.value, float), status=cmd.status,
-                            solve_us=nominal.solve_us + cmd.solve_us, fallback=cmd.fallback)
+            outer = CpfSolution(shared.value, outer.slack, shared.status,
+                                outer.solve_us + shared.solve_us, outer.active, outer.barrier,
+                                shared.fallback)
+            inner = CpfSolution(np.asarray(cmd.value, float), nominal.slack, cmd.status,
+                                nominal.solve_us + cmd.solve_us, nominal.active,
+                                nominal.barrier, cmd.fallback)
         else:
             theta = theta_free
             inner = safe_pf_command(x, x_d, grad, theta, inner_nb, self.gains,
@@ -246,7 +253,7 @@ class CooperativePathFollowing:
             u_free = np.asarray(inner.value, float)
             trapped = outer
         self.theta_prev, self.u_prev = theta, np.asarray(inner.value, float).copy()
-        self._update_overtake(trapped, priorities, x_d, obs, outer_nb)
+        self._update_overtake(trapped, priorities, x_d, grad, obs, outer_nb)
         failed = [r.status for r in (outer, inner) if r.status != "solved"]
         report = QPReport(status=failed[0] if failed else "solved",
                           solve_us=outer.solve_us + inner.solve_us,

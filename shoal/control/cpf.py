@@ -143,21 +143,29 @@ def closing_in(x_d: np.ndarray, grad: np.ndarray, estimates: list[NeighbourEstim
     whether they close in from both sides along the path (one pushes x_di forward, another
     back): then no theta_i keeps both barriers (4.30) for long."""
     ids, signs = [], set()
+    xd0, xd1, g0, g1 = float(x_d[0]), float(x_d[1]), float(grad[0]), float(grad[1])
     for n in estimates:
-        d = x_d - n.x_d
-        dist = float(np.hypot(*d))
-        if dist < near and float(d @ n.grad) * n.theta > 0:  # j's motion shrinks |x_di - x_dj|
-            ids.append(n.id)
-            signs.add(float(np.sign(d @ grad)))
+        jx, jy = n.x_d.tolist()
+        d0, d1 = xd0 - jx, xd1 - jy
+        if math.hypot(d0, d1) < near:
+            jg0, jg1 = n.grad.tolist()
+            if (d0 * jg0 + d1 * jg1) * n.theta > 0:  # j's motion shrinks |x_di - x_dj|
+                ids.append(n.id)
+                along = d0 * g0 + d1 * g1
+                signs.add(1.0 if along > 0 else -1.0 if along < 0 else 0.0)
     return ids, {1.0, -1.0} <= signs
 
 
-def _unit(v: np.ndarray, fallback: np.ndarray) -> tuple[np.ndarray, float]:
-    d = math.hypot(v[0], v[1])
+def unit_xy(vx: float, vy: float, fx: float, fy: float) -> tuple[float, float, float]:
+    """(n_x, n_y, |v|): v / |v|, or the unit fallback direction f when v is ~0 (then |v| is
+    taken as 0), or [1, 0] when both are."""
+    d = math.hypot(vx, vy)
     if d > 1e-12:
-        return v / d, d
-    f = math.hypot(fallback[0], fallback[1])
-    return (fallback / f if f > 1e-12 else np.array([1.0, 0.0])), 0.0
+        return vx / d, vy / d, d
+    f = math.hypot(fx, fy)
+    if f > 1e-12:
+        return fx / f, fy / f, 0.0
+    return 1.0, 0.0, 0.0
 
 
 def consensus_clf(gamma: float, neighbours: Sequence[NeighbourEstimate]) -> float:
@@ -171,14 +179,14 @@ def consensus_clf(gamma: float, neighbours: Sequence[NeighbourEstimate]) -> floa
     return len(neighbours) * (gamma - mean) ** 2
 
 
-def _rate_box(prev: np.ndarray | None, change: np.ndarray, bound: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray]:
+def _rate_box(prev: float | None, change: float, bound: float) -> tuple[float, float]:
     """Bounds [-bound, bound] intersected with prev +- change (no previous value, or a change
     that is not finite: no rate bound)."""
     if prev is None:
         return -bound, bound
-    change = np.where(np.isfinite(change), change, np.inf)
-    return np.maximum(-bound, prev - change), np.minimum(bound, prev + change)
+    if not math.isfinite(change):
+        change = math.inf
+    return max(-bound, prev - change), min(bound, prev + change)
 
 
 def cooperative_rate(gamma: float, x_d: np.ndarray, grad: np.ndarray,
@@ -187,62 +195,64 @@ def cooperative_rate(gamma: float, x_d: np.ndarray, grad: np.ndarray,
     """Outer cooperative QP (4.29)-(4.30) (or (4.34) when `neighbours` is the gated set):
     the path-variable rate theta_i. With `theta_prev` and finite `gains.accel_max`, theta_i
     stays within accel_max dt of it (always, also in the fallbacks)."""
-    rows, lo, hi, ids, offsets = [], [], [], [], []
+    first = 1 if neighbours else 0
+    m = first + len(neighbours)
+    G, lo, hi = np.zeros((m, 2)), np.full(m, -np.inf), np.full(m, np.inf)
     if neighbours:
         # (4.28) Vc_dot + alpha2 Vc <= mu  ->  a theta - mu <= b - alpha2 Vc
         peers = [n for n in neighbours if n.consensus]
         # V_ci = n (gamma_i - gamma_bar)^2; Vc_dot = 2 n (gamma_i - gamma_bar)(theta_i - theta_bar)
         a = 2.0 * sum(gamma - n.gamma for n in peers)
         b = a * (math.fsum(n.theta for n in peers) / len(peers)) if peers else 0.0
-        rows.append([a, -1.0])
-        lo.append(-np.inf)
-        hi.append(b - gains.alpha2 * consensus_clf(gamma, peers))
-    for n in neighbours:
+        G[0, 0], G[0, 1] = a, -1.0
+        hi[0] = b - gains.alpha2 * consensus_clf(gamma, peers)
+    ids = []
+    xd0, xd1, g0, g1 = float(x_d[0]), float(x_d[1]), float(grad[0]), float(grad[1])
+    d_s = gains.safety_distance
+    for r, n in enumerate(neighbours, first):
         # (4.30) n^T grad_i theta >= n^T grad_j theta_hat_j - beta2 (|x_di - x_dj| - D_s)
-        nrm, d = _unit(x_d - n.x_d, grad - n.grad)
+        jx, jy = n.x_d.tolist()
+        jg0, jg1 = n.grad.tolist()
+        n0, n1, d = unit_xy(xd0 - jx, xd1 - jy, g0 - jg0, g1 - jg1)
         if n.mutual and gains.reciprocal:
-            rhs = -0.5 * gains.beta2 * (d - gains.safety_distance)
+            lo[r] = -0.5 * gains.beta2 * (d - d_s)
         else:
             # (4.30r): worst case of j's rate change since its message
-            rhs = float(nrm @ n.grad) * n.theta + abs(float(nrm @ n.grad)) * n.theta_change \
-                - gains.beta2 * (d - gains.safety_distance)
-        rows.append([float(nrm @ grad), 0.0])
-        lo.append(rhs)
-        hi.append(np.inf)
+            ng = n0 * jg0 + n1 * jg1
+            lo[r] = ng * n.theta + abs(ng) * n.theta_change - gains.beta2 * (d - d_s)
+        G[r, 0] = n0 * g0 + n1 * g1
         ids.append(n.id)
-        offsets.append(rhs)
     P = np.array([[2.0, 0.0], [0.0, 2.0 * gains.p2]])
     c = np.array([-2.0 * gains.v_d, 0.0])
-    prev = None if theta_prev is None else np.array([theta_prev, 0.0])
-    change = np.array([gains.accel_max * dt, np.inf])
-    x_l, x_u = _rate_box(prev, change, np.array([gains.theta_max, np.inf]))
+    change = gains.accel_max * dt
+    t_l, t_u = _rate_box(theta_prev, change, gains.theta_max)
     # theta_max yields to the rate bound (a rate left above it comes back at accel_max)
-    r_l, r_u = _rate_box(prev, change, np.array([np.inf, np.inf]))
-    if x_l[0] > x_u[0]:
-        x_l, x_u = r_l, r_u
-    res = _solve(P, c, rows, lo, hi, x_l, x_u)
+    r_l, r_u = _rate_box(theta_prev, change, np.inf)
+    if t_l > t_u:
+        t_l, t_u = r_l, r_u
+    x_l, x_u = np.array([t_l, -np.inf]), np.array([t_u, np.inf])
+    res = _solve(P, c, G, lo, hi, x_l, x_u)
     if res.x is None and np.isfinite(gains.theta_max):
         # theta_max yields to the barriers: a row needing |theta| > theta_max to stay safe wins
         us = res.solve_us
-        res = _solve(P, c, rows, lo, hi, r_l, r_u)
+        res = _solve(P, c, G, lo, hi, np.array([r_l, -np.inf]), np.array([r_u, np.inf]))
         res.solve_us += us
     fallback = res.x is None
     if fallback:
         status, us = res.status, res.solve_us
-        res = _relaxed(P, c, rows, lo, hi, x_l, x_u, first=1 if neighbours else 0)
+        res = _relaxed(P, c, G, lo, hi, x_l, x_u, first=first)
         if res.x is None:  # theta = 0, or as close to it as the rate bound allows
-            theta0 = float(np.clip(0.0, x_l[0], x_u[0]))
+            theta0 = float(np.clip(0.0, t_l, t_u))
             return CpfSolution(np.array(theta0), 0.0, status, us + res.solve_us, fallback=True)
         res.status, res.solve_us = status, us + res.solve_us
     theta = float(res.x[0])
-    first = 1 if neighbours else 0
-    barrier = {j: float(rows[first + k][0] * theta - offsets[k]) for k, j in enumerate(ids)}
+    barrier = dict(zip(ids, (G[first:, 0] * theta - lo[first:]).tolist(), strict=True))
     return CpfSolution(np.array(theta), float(res.x[1]), res.status, res.solve_us,
                        _active(barrier, gains), barrier, fallback)
 
 
-def _relaxed(P: np.ndarray, c: np.ndarray, rows: list, lo: list, hi: list, x_l: np.ndarray,
-             x_u: np.ndarray, first: int):
+def _relaxed(P: np.ndarray, c: np.ndarray, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+             x_l: np.ndarray, x_u: np.ndarray, first: int):
     """Outer QP with a slack s_j >= 0 added to each barrier row (rows[first:]), within the
     variable bounds x_l, x_u (theta_max and the rate bound)."""
     m = len(rows) - first
@@ -253,10 +263,10 @@ def _relaxed(P: np.ndarray, c: np.ndarray, rows: list, lo: list, hi: list, x_l: 
     P2[:n, :n] = P
     P2[n:, n:] = 2.0 * FALLBACK_WEIGHT * np.eye(m)
     G = np.zeros((len(rows), n + m))
-    G[:, :n] = np.array(rows, float)
+    G[:, :n] = rows
     G[first:, n:] = np.eye(m)  # row + s_j >= rhs
-    return solve_qp(P2, np.concatenate([c, np.zeros(m)]), G, h_u=np.array(hi, float),
-                    h_l=np.array(lo, float), x_l=np.concatenate([x_l, np.zeros(m)]),
+    return solve_qp(P2, np.concatenate([c, np.zeros(m)]), G, h_u=hi, h_l=lo,
+                    x_l=np.concatenate([x_l, np.zeros(m)]),
                     x_u=np.concatenate([x_u, np.full(m, np.inf)]))
 
 
@@ -266,35 +276,44 @@ def safe_pf_command(x: np.ndarray, x_d: np.ndarray, grad: np.ndarray, theta: flo
     """Inner safe PF QP (4.26)-(4.27) (or (4.33) when `neighbours` is the gated set): the
     velocity command u_i. With `u_prev` and finite `gains.u_accel_max`, each axis stays within
     u_accel_max dt of it; the fallback (u = 0) is then clipped to that box."""
-    e = np.asarray(x, float) - x_d
+    x0, x1, d0, d1 = float(x[0]), float(x[1]), float(x_d[0]), float(x_d[1])
+    e0, e1 = x0 - d0, x1 - d1
+    m = 1 + len(neighbours)
+    G, lo, hi = np.zeros((m, 3)), np.full(m, -np.inf), np.full(m, np.inf)
     # (4.26) e^T u - delta <= e^T grad theta - alpha1 V,  V = 1/2 |e|^2
-    rows = [[e[0], e[1], -1.0]]
-    lo, hi = [-np.inf], [float(e @ grad) * theta - gains.alpha1 * 0.5 * float(e @ e)]
-    ids, offsets = [], []
-    for n in neighbours:
+    G[0, 0], G[0, 1], G[0, 2] = e0, e1, -1.0
+    hi[0] = (e0 * float(grad[0]) + e1 * float(grad[1])) * theta \
+        - gains.alpha1 * 0.5 * (e0 * e0 + e1 * e1)
+    ids = []
+    d_s = gains.safety_distance
+    for r, n in enumerate(neighbours, 1):
         # (4.27) n^T u >= n^T u_hat_j - beta1 (|x_i - x_hat_j| - D_s)
-        nrm, d = _unit(x - n.x, x_d - n.x_d)
+        jx, jy = n.x.tolist()
+        jdx, jdy = n.x_d.tolist()
+        n0, n1, d = unit_xy(x0 - jx, x1 - jy, d0 - jdx, d1 - jdy)
         if n.mutual and gains.reciprocal:
-            rhs = -0.5 * gains.beta1 * (d - gains.safety_distance)
+            lo[r] = -0.5 * gains.beta1 * (d - d_s)
         else:
             # (4.27r): worst case of j's command change since its message
-            rhs = float(nrm @ n.u) + float(np.abs(nrm).sum()) * n.u_change \
-                - gains.beta1 * (d - gains.safety_distance - n.extra_distance)
-        rows.append([nrm[0], nrm[1], 0.0])
-        lo.append(rhs)
-        hi.append(np.inf)
+            u0, u1 = n.u.tolist()[:2]
+            lo[r] = (n0 * u0 + n1 * u1) + (abs(n0) + abs(n1)) * n.u_change \
+                - gains.beta1 * (d - d_s - n.extra_distance)
+        G[r, 0], G[r, 1] = n0, n1
         ids.append(n.id)
-        offsets.append(rhs)
-    P = np.array([[2.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 2.0 * gains.p1]])
-    prev = None if u_prev is None else np.array([*np.asarray(u_prev, float)[:2], 0.0])
-    change = np.array([gains.u_accel_max * dt] * 2 + [np.inf])
-    x_l, x_u = _rate_box(prev, change, np.array([gains.u_max, gains.u_max, np.inf]))
-    res = _solve(P, np.zeros(3), rows, lo, hi, x_l, x_u)
+    P = np.diag([2.0, 2.0, 2.0 * gains.p1])
+    change, u_max = gains.u_accel_max * dt, gains.u_max
+    if u_prev is None:
+        (l0, h0), (l1, h1) = (-u_max, u_max), (-u_max, u_max)
+    else:
+        l0, h0 = _rate_box(float(u_prev[0]), change, u_max)
+        l1, h1 = _rate_box(float(u_prev[1]), change, u_max)
+    x_l, x_u = np.array([l0, l1, -np.inf]), np.array([h0, h1, np.inf])
+    res = _solve(P, np.zeros(3), G, lo, hi, x_l, x_u)
     if res.x is None:  # stop, or brake as hard as the rate bound allows
         u0 = np.clip(np.zeros(2), x_l[:2], x_u[:2])
         return CpfSolution(u0, 0.0, res.status, res.solve_us, fallback=True)
     u = res.x[:2]
-    barrier = {j: float(np.dot(rows[1 + k][:2], u) - offsets[k]) for k, j in enumerate(ids)}
+    barrier = dict(zip(ids, (G[1:, :2] @ u - lo[1:]).tolist(), strict=True))
     return CpfSolution(u, float(res.x[2]), res.status, res.solve_us, _active(barrier, gains),
                        barrier)
 
@@ -303,9 +322,8 @@ def _active(barrier: dict[int, float], gains: CpfGains) -> list[int]:
     return sorted(j for j, c in barrier.items() if c <= gains.active_tol)
 
 
-def _solve(P: np.ndarray, c: np.ndarray, rows: list, lo: list, hi: list,
+def _solve(P: np.ndarray, c: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray,
            x_l: np.ndarray | None = None, x_u: np.ndarray | None = None):
-    if rows:
-        return solve_qp(P, c, np.array(rows, float), h_u=np.array(hi, float),
-                        h_l=np.array(lo, float), x_l=x_l, x_u=x_u)
+    if len(G):
+        return solve_qp(P, c, G, h_u=hi, h_l=lo, x_l=x_l, x_u=x_u)
     return solve_qp(P, c, x_l=x_l, x_u=x_u)

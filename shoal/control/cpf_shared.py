@@ -32,7 +32,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from shoal.control.cpf import FALLBACK_WEIGHT, CpfSolution, NeighbourEstimate, _unit
+from shoal.control.cpf import FALLBACK_WEIGHT, CpfSolution, NeighbourEstimate, unit_xy
 from shoal.control.qp import solve_qp
 
 
@@ -46,15 +46,19 @@ def shared_rate(theta_nom: float, x_d: np.ndarray, grad: np.ndarray,
                 theta_prev: float) -> CpfSolution:
     """The rate closest to `theta_nom` that keeps (4.30s) toward every neighbour of `pairs`
     (virtual points x_dj, tangents grad_j, previous rates theta_j)."""
-    rows, lo, ids = [], [], []
-    for n in pairs:
-        nrm, d = _unit(x_d - n.x_d, grad - n.grad)
-        a = float(nrm @ grad)
-        rows.append([a])
-        lo.append(pair_bound(a * theta_prev, -float(nrm @ n.grad) * n.theta,
-                             beta * (d - safety_distance)))
+    m = len(pairs)
+    G, lo, ids = np.empty((m, 1)), np.empty(m), []
+    xd0, xd1, g0, g1 = float(x_d[0]), float(x_d[1]), float(grad[0]), float(grad[1])
+    for r, n in enumerate(pairs):
+        jx, jy = n.x_d.tolist()
+        jg0, jg1 = n.grad.tolist()
+        n0, n1, d = unit_xy(xd0 - jx, xd1 - jy, g0 - jg0, g1 - jg1)
+        a = n0 * g0 + n1 * g1
+        G[r, 0] = a
+        lo[r] = pair_bound(a * theta_prev, -(n0 * jg0 + n1 * jg1) * n.theta,
+                           beta * (d - safety_distance))
         ids.append(n.id)
-    sol = _filter(np.array([float(theta_nom)]), rows, lo, ids)
+    sol = _filter(np.array([float(theta_nom)]), G, lo, ids)
     sol.value = np.array(float(sol.value[0]))
     return sol
 
@@ -64,30 +68,43 @@ def shared_command(u_nom: np.ndarray, x: np.ndarray, pairs: Sequence[NeighbourEs
                    u_max: float = float("inf")) -> CpfSolution:
     """The command closest to `u_nom` (per axis within u_max) that keeps (4.27s) toward every
     neighbour of `pairs` (positions x_j, previous commands u_j)."""
-    rows, lo, ids = [], [], []
-    u_prev = np.asarray(u_prev, float)[:2]
-    for n in pairs:
-        nrm, d = _unit(x - n.x, x - n.x_d)
-        rows.append([float(nrm[0]), float(nrm[1])])
-        lo.append(pair_bound(float(nrm @ u_prev), -float(nrm @ n.u),
-                             beta * (d - safety_distance)))
+    m = len(pairs)
+    G, lo, ids = np.empty((m, 2)), np.empty(m), []
+    x0, x1 = float(x[0]), float(x[1])
+    p0, p1 = float(u_prev[0]), float(u_prev[1])
+    for r, n in enumerate(pairs):
+        jx, jy = n.x.tolist()
+        dx, dy = n.x_d.tolist()
+        n0, n1, d = unit_xy(x0 - jx, x1 - jy, x0 - dx, x1 - dy)
+        G[r, 0], G[r, 1] = n0, n1
+        u0, u1 = n.u.tolist()[:2]
+        lo[r] = pair_bound(n0 * p0 + n1 * p1, -(n0 * u0 + n1 * u1),
+                           beta * (d - safety_distance))
         ids.append(n.id)
-    return _filter(np.asarray(u_nom, float)[:2], rows, lo, ids, u_max)
+    return _filter(np.asarray(u_nom, float)[:2], G, lo, ids, u_max)
 
 
-def _filter(v_nom: np.ndarray, rows: list, lo: list, ids: list,
+def _filter(v_nom: np.ndarray, G: np.ndarray, h_l: np.ndarray, ids: list,
             bound: float = float("inf")) -> CpfSolution:
+    """min |v - v_nom|^2 s.t. G v >= h_l, |v_k| <= bound. When the nominal value clipped to
+    the box keeps every row it is the exact minimiser (the box projection of a separable
+    quadratic, feasible): returned without a QP, status "solved"."""
     k = v_nom.size
     x_l, x_u = np.full(k, -bound), np.full(k, bound)
-    if not rows:
-        return CpfSolution(np.clip(v_nom, x_l, x_u), 0.0, "solved", 0.0)
-    G, h_l = np.array(rows, float), np.array(lo, float)
+    v0 = np.minimum(np.maximum(v_nom, x_l), x_u)  # np.clip
+    if not ids:
+        return CpfSolution(v0, 0.0, "solved", 0.0)
+    slack = (G @ v0 - h_l).tolist()
+    if min(slack) >= 0:
+        barrier = dict(zip(ids, slack, strict=True))
+        return CpfSolution(v0, 0.0, "solved", 0.0,
+                           [j for j, b in barrier.items() if b <= 1e-9], barrier)
     P, c = 2.0 * np.eye(k), -2.0 * v_nom
-    res = solve_qp(P, c, G, h_u=np.full(len(rows), np.inf), h_l=h_l, x_l=x_l, x_u=x_u)
+    m = len(ids)
+    res = solve_qp(P, c, G, h_u=np.full(m, np.inf), h_l=h_l, x_l=x_l, x_u=x_u)
     fallback = res.x is None
     status, us = res.status, res.solve_us
     if fallback:
-        m = len(rows)
         P2 = np.zeros((k + m, k + m))
         P2[:k, :k] = P
         P2[k:, k:] = 2.0 * FALLBACK_WEIGHT * np.eye(m)
@@ -97,8 +114,8 @@ def _filter(v_nom: np.ndarray, rows: list, lo: list, ids: list,
                        x_u=np.concatenate([x_u, np.full(m, np.inf)]))
         us += res.solve_us
         if res.x is None:  # keep the nominal value within the bound
-            return CpfSolution(np.clip(v_nom, x_l, x_u), 0.0, status, us, fallback=True)
+            return CpfSolution(v0, 0.0, status, us, fallback=True)
     v = np.asarray(res.x[:k], float)
-    barrier = {j: float(G[r] @ v - h_l[r]) for r, j in enumerate(ids)}
+    barrier = dict(zip(ids, (G @ v - h_l).tolist(), strict=True))
     return CpfSolution(v, 0.0, status, us, [j for j, b in barrier.items() if b <= 1e-9],
                        barrier, fallback)
