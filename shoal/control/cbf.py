@@ -196,10 +196,10 @@ def _active(rows: list[BarrierRow], u: np.ndarray, u_min: np.ndarray, u_max: np.
             ) -> list[int]:
     if not rows:
         return []
-    A, b = _stack(rows)
-    g = np.array([r.g for r in rows])
-    slack = A @ u[:2] + b - g * _gauge_rho(u, u_min, u_max)
-    return np.flatnonzero(slack <= ACTIVE_TOL).tolist()
+    u0, u1 = float(u[0]), float(u[1])
+    rho = _gauge_rho(u, u_min, u_max)
+    return [k for k, r in enumerate(rows)
+            if float(r.a[0]) * u0 + float(r.a[1]) * u1 + r.b - r.g * rho <= ACTIVE_TOL]
 
 
 def least_violating(rows: list[BarrierRow], u_min: np.ndarray, u_max: np.ndarray
@@ -266,25 +266,36 @@ def clf_cbf_qp(clf: tuple[np.ndarray, float], rows: list[BarrierRow], q: float,
                u_min: np.ndarray, u_max: np.ndarray) -> QPOutcome:
     """(4.23) with x = [v_f, omega, mu (, r)]; row order: CLF, then `rows` (then the gauge
     rows of r when a row has a command-scaled margin)."""
-    r_col = 3 if _gauged(rows) else None
-    n = 4 if r_col is not None else 3
-    G_r, b = _row_block(rows, n, r_col)
-    G = np.zeros((len(rows) + 1, n))
-    G[0, :2] = clf[0]
-    G[0, 2] = -1.0
-    G[1:] = G_r
-    h_u = np.r_[clf[1], b]
-    P = np.diag([2.0, 2.0, 2.0 * q] + ([1e-6] if r_col is not None else []))
-    x_l = np.array([u_min[0], u_min[1], -np.inf])
-    x_u = np.array([u_max[0], u_max[1], np.inf])
-    if r_col is not None:
-        G_g, h_g = _gauge_block(n, r_col, u_min, u_max)
-        G, h_u = np.vstack([G, G_g]), np.r_[h_u, h_g]
-        x_l, x_u = np.r_[x_l, 0.0], np.r_[x_u, np.inf]
+    gauged = _gauged(rows)
+    n = 4 if gauged else 3
+    k = len(rows)
+    m = 1 + k + (4 if gauged else 0)
+    G, h_u = np.zeros((m, n)), np.zeros(m)  # filled row by row as _row_block/_gauge_block
+    a_clf = clf[0]
+    G[0, 0], G[0, 1], G[0, 2] = float(a_clf[0]), float(a_clf[1]), -1.0
+    h_u[0] = clf[1]
+    for i, r in enumerate(rows, 1):
+        G[i, 0], G[i, 1] = -float(r.a[0]), -float(r.a[1])
+        if gauged:
+            G[i, 3] = r.g
+        h_u[i] = r.b
+    P = np.diag([2.0, 2.0, 2.0 * q] + ([1e-6] if gauged else []))
+    lo0, lo1, hi0, hi1 = float(u_min[0]), float(u_min[1]), float(u_max[0]), float(u_max[1])
+    if gauged:
+        v_bar, w_bar = max(-lo0, hi0), max(-lo1, hi1)
+        g = 1 + k
+        G[g, 0], G[g + 1, 0], G[g + 2, 1], G[g + 3, 1] = 1.0, -1.0, 1.0, -1.0
+        G[g, 3] = G[g + 1, 3] = -v_bar
+        G[g + 2, 3] = G[g + 3, 3] = -w_bar
+        x_l = np.array([lo0, lo1, -np.inf, 0.0])
+        x_u = np.array([hi0, hi1, np.inf, np.inf])
+    else:
+        x_l, x_u = np.array([lo0, lo1, -np.inf]), np.array([hi0, hi1, np.inf])
     res = solve_qp(P, np.zeros(n), G=G, h_u=h_u, x_l=x_l, x_u=x_u)
     if res.x is None:
         return _fallback(rows, u_min, u_max, res.solve_us, res.status)
-    u = np.clip(res.x[:2], u_min, u_max)
+    x0, x1 = res.x[:2].tolist()
+    u = np.array([min(max(x0, lo0), hi0), min(max(x1, lo1), hi1)])  # np.clip
     return QPOutcome(u, "solved", res.solve_us, res.status, _active(rows, u, u_min, u_max),
                      float(res.x[2]))
 

@@ -117,6 +117,15 @@ class SpanTable:
                             for j in range(n)] for i in range(n)])
         powers = self.width[:, None] ** np.arange(n)
         self.to_bern = powers[:, :, None] * conv_t  # (spans, n, n)
+        # the span polynomials and their Bernstein coefficients from one product w @ both
+        spans = len(self.start)
+        bern_basis = np.einsum("ksi,sij->ksj", self.basis.reshape(6, spans, n), self.to_bern)
+        self.both = np.concatenate([self.basis, bern_basis.reshape(6, -1)], axis=1)
+        self.size = spans * n
+        self.width_list = self.width.tolist()
+        self.start_list = self.start.tolist()
+        self.curve_list = self.curve_of.tolist()
+        self.x_list, self.y_list = x.tolist(), y.tolist()
 
     def minima(self, h00: float, h01: float, h11: float, px: float, py: float
                ) -> list[SpanMinimum]:
@@ -124,8 +133,10 @@ class SpanTable:
         for H = [[h00, h01], [h01, h11]] and p = (px, py) (4.19)."""
         hpx, hpy = h00 * px + h01 * py, h01 * px + h11 * py
         w = np.array([0.5 * h00, h01, 0.5 * h11, -hpx, -hpy, 0.5 * (px * hpx + py * hpy) - 0.5])
-        poly = (w @ self.basis).reshape(-1, self.n)
-        bern = np.matmul(poly[:, None, :], self.to_bern)[:, 0]  # (spans, n)
+        both = w @ self.both
+        n = self.n
+        poly = both[: self.size].reshape(-1, n)
+        bern = both[self.size:].reshape(-1, n)  # (spans, n)
         starts, ends = poly[:, 0].tolist(), bern[:, -1].tolist()
         # per curve the first least start or end (starts before ends)
         best = []
@@ -137,33 +148,39 @@ class SpanTable:
                 best.append([ms, j, 0.0])
             else:
                 j = lo + e.index(me)
-                best.append([me, j, float(self.width[j])])
-        bound = np.array([b[0] for b in best])[self.curve_of]
+                best.append([me, j, self.width_list[j]])
         # spans that can hold a value at or below the least end value (class docstring), and
-        # whose derivative changes sign (all of one sign, by more than rounding: monotone)
-        slope = np.diff(bern, axis=1)
-        tol = 1e-12 * np.abs(bern).max(axis=1, keepdims=True)
-        monotone = (slope > tol).all(axis=1) | (slope < -tol).all(axis=1)
-        inner = np.flatnonzero((bern.min(axis=1) <= bound + 1e-9 * (1.0 + np.abs(bound)))
-                               & ~monotone)
-        if len(inner):
-            curve_of, start = self.curve_of, inner.tolist()
-            coeffs = poly[inner].tolist()
-            for k, t in _span_roots(poly[inner], self.width[inner], self.deriv):
+        # whose derivative changes sign (all of one sign, by more than rounding: monotone);
+        # the value test first, so that the monotone test sees the few spans left
+        curve_of = self.curve_list
+        lows = bern.min(axis=1).tolist()
+        near = [k for k, low in enumerate(lows)
+                if low <= (b := best[curve_of[k]][0]) + 1e-9 * (1.0 + abs(b))]
+        if near:
+            sub = bern[near]
+            slope = sub[:, 1:] - sub[:, :-1]
+            tol = 1e-12 * np.abs(sub).max(axis=1, keepdims=True)
+            monotone = ((slope > tol).all(axis=1) | (slope < -tol).all(axis=1)).tolist()
+            start = [k for k, mono in zip(near, monotone, strict=True) if not mono]
+        else:
+            start = []
+        if start:
+            coeffs = poly[start]
+            rows = coeffs.tolist()
+            for k, t in _span_roots(coeffs, self.width[start], self.deriv):
                 v = 0.0
-                for a in reversed(coeffs[k]):  # the span polynomial at t (Horner)
+                for a in reversed(rows[k]):  # the span polynomial at t (Horner)
                     v = v * t + a
                 b = best[curve_of[start[k]]]
                 if v < b[0]:  # roots come after every start and end: strictly less
                     b[:] = v, start[k], t
-        sp = np.array([b[1] for b in best])
-        ts = np.array([b[2] for b in best])
-        tp = ts[:, None] ** self.exps
-        bx = np.einsum("ij,ij->i", self.x[sp], tp).tolist()
-        by = np.einsum("ij,ij->i", self.y[sp], tp).tolist()
-        start = self.start
-        return [SpanMinimum(float(v), float(start[j] + t), x, y)
-                for (v, j, t), x, y in zip(best, bx, by, strict=True)]
+        out = []
+        for v, j, t in best:
+            bx = by = 0.0
+            for cx, cy in zip(reversed(self.x_list[j]), reversed(self.y_list[j]), strict=True):
+                bx, by = bx * t + cx, by * t + cy  # B(rho*) (Horner)
+            out.append(SpanMinimum(float(v), self.start_list[j] + t, bx, by))
+        return out
 
 
 _TABLES: dict[tuple[int, ...], SpanTable] = {}
