@@ -228,3 +228,136 @@ def test_lane_minimum_with_straight_spans_is_the_global_minimum():
         assert _close(float(h[0]), h_new)  # attained at rho_new
         assert h_new <= h_ref + TOL * (1 + abs(h_ref))
         assert h_new <= h[1:].min() + TOL * (1 + abs(h_new))
+
+
+def _random_estimates(rng: np.random.Generator, k: int, centre: np.ndarray) -> list:
+    from shoal.control.cpf import NeighbourEstimate
+    out = []
+    for j in range(k):
+        x = centre + rng.normal(0, [0.6, 2.0, 8.0][int(rng.integers(3))], 2)
+        x_d = x + rng.normal(0, 0.5, 2) * (rng.random() < 0.7)
+        a = rng.uniform(0, 2 * np.pi)
+        out.append(NeighbourEstimate(
+            j + 2, x, rng.uniform(-3, 3, 2), float(rng.uniform(-2, 2)),
+            float(rng.uniform(-3, 3)), x_d, np.array([np.cos(a), np.sin(a)]),
+            mutual=bool(rng.random() < 0.3), consensus=bool(rng.random() < 0.8),
+            theta_change=float(rng.uniform(0, 0.2) * (rng.random() < 0.5)),
+            u_change=float(rng.uniform(0, 0.2) * (rng.random() < 0.5)),
+            extra_distance=float(rng.uniform(0, 1) * (rng.random() < 0.2))))
+    return out
+
+
+def test_cpf_qps_are_the_reference_qps_on_random_cases():
+    """The outer and inner CPF QPs (rows built as arrays, in floats) give the reference's
+    rate, command, slack, barrier values, active rows, status and fallback on random
+    neighbourhoods, with and without rate bounds."""
+    from reference import cpf as ref_cpf
+
+    from shoal.control.cpf import CpfGains, cooperative_rate, safe_pf_command
+    rng = np.random.default_rng(31)
+    for _ in range(600):
+        gains = CpfGains(safety_distance=float(rng.uniform(0.5, 2)),
+                         theta_max=[np.inf, 4.0, 0.5][int(rng.integers(3))],
+                         u_max=[np.inf, 3.0][int(rng.integers(2))],
+                         accel_max=[np.inf, 5.0][int(rng.integers(2))],
+                         u_accel_max=[np.inf, 5.0][int(rng.integers(2))],
+                         reciprocal=bool(rng.random() < 0.7))
+        x = rng.normal(0, 3, 2)
+        x_d = x + rng.normal(0, 1, 2)
+        a = rng.uniform(0, 2 * np.pi)
+        grad = np.array([np.cos(a), np.sin(a)])
+        nbs = _random_estimates(rng, int(rng.integers(0, 8)), x)
+        gamma, theta_prev = float(rng.uniform(-2, 2)), float(rng.uniform(-3, 3))
+        prev = None if rng.random() < 0.3 else theta_prev
+        u_prev = None if rng.random() < 0.3 else rng.uniform(-3, 3, 2)
+        pairs = [(cooperative_rate(gamma, x_d, grad, nbs, gains, prev, 0.02),
+                  ref_cpf.cooperative_rate(gamma, x_d, grad, nbs, gains, prev, 0.02))]
+        theta = float(rng.uniform(-3, 3))
+        pairs.append((safe_pf_command(x, x_d, grad, theta, nbs, gains, u_prev, 0.02),
+                      ref_cpf.safe_pf_command(x, x_d, grad, theta, nbs, gains, u_prev, 0.02)))
+        for new, ref in pairs:
+            assert (new.status, new.fallback, new.active) == (ref.status, ref.fallback,
+                                                               ref.active)
+            assert np.allclose(new.value, ref.value, rtol=0, atol=TOL)
+            assert _close(new.slack, ref.slack)
+            assert new.barrier.keys() == ref.barrier.keys()
+            assert all(_close(new.barrier[j], ref.barrier[j]) for j in ref.barrier)
+
+
+def test_shared_rows_are_the_reference_rows_and_a_kept_nominal_is_the_minimiser():
+    """The shared pair rows (4.30s)/(4.27s) give the reference's status, fallback, active rows
+    and, where a QP is solved, its value and barrier values. Where the nominal value clipped
+    to the box keeps every row, the filter returns it without a QP: the exact minimiser (the
+    box projection of |v - v_nom|^2, and feasible), whose cost is at most that of the
+    reference's piqp solution in the box (which approaches it only to piqp's tolerance: up to
+    2e-7 measured with a clipped axis); the barrier values then differ by at most
+    |v - v_ref|_1 (unit-norm rows)."""
+    from reference import cpf_shared as ref_shared
+
+    from shoal.control.cpf_shared import shared_command, shared_rate
+    rng = np.random.default_rng(32)
+    kept = solved = 0
+    for _ in range(1500):
+        x = rng.normal(0, 3, 2)
+        a = rng.uniform(0, 2 * np.pi)
+        grad = np.array([np.cos(a), np.sin(a)])
+        nbs = _random_estimates(rng, int(rng.integers(0, 8)), x)
+        beta, d_s = float(rng.uniform(1, 20)), float(rng.uniform(0.5, 2))
+        u_max = [np.inf, 2.0][int(rng.integers(2))]
+        prev, u_prev = float(rng.uniform(-3, 3)), rng.uniform(-3, 3, 2)
+        nom, u_nom = float(rng.uniform(-5, 5)), rng.uniform(-5, 5, 2)
+        for new, ref, v_nom, bound in (
+                (shared_rate(nom, x, grad, nbs, beta, d_s, prev),
+                 ref_shared.shared_rate(nom, x, grad, nbs, beta, d_s, prev),
+                 np.array([nom]), np.inf),
+                (shared_command(u_nom, x, nbs, beta, d_s, u_prev, u_max),
+                 ref_shared.shared_command(u_nom, x, nbs, beta, d_s, u_prev, u_max),
+                 u_nom, u_max)):
+            assert (new.status, new.fallback, new.active) == (ref.status, ref.fallback,
+                                                               ref.active)
+            assert new.barrier.keys() == ref.barrier.keys()
+            v, v_ref = np.atleast_1d(new.value), np.atleast_1d(ref.value)
+            if new.solve_us == 0.0 and new.barrier:  # no QP: the clipped nominal
+                kept += 1
+                assert np.array_equal(v, np.clip(v_nom, -bound, bound))
+                assert all(b >= 0 for b in new.barrier.values())
+                # piqp's point may leave the box by its tolerance: its cost in the box
+                v_box = np.clip(v_ref, -bound, bound)
+                cost, cost_ref = ((v - v_nom) ** 2).sum(), ((v_box - v_nom) ** 2).sum()
+                assert cost <= cost_ref + TOL * (1 + cost_ref)
+                off = float(np.abs(v - v_ref).sum())
+            else:
+                solved += 1
+                assert np.allclose(v, v_ref, rtol=0, atol=TOL)
+                off = 0.0
+            assert all(abs(new.barrier[j] - ref.barrier[j]) <= off + TOL * (
+                1 + abs(ref.barrier[j])) for j in ref.barrier)
+    assert kept > 300 and solved > 300  # both paths met
+
+
+def test_clf_cbf_qp_is_the_reference_qp_on_random_rows():
+    """(4.23) assembled in one array gives the reference's command, mu, status, active rows
+    and fallback on random rows (vehicle, lane with and without a gauge, obstacle)."""
+    from reference import cbf as ref_cbf
+
+    from shoal.control.cbf import BarrierRow, clf_cbf_qp
+    rng = np.random.default_rng(33)
+    u_min, u_max = np.array([-1.0, -3.0]), np.array([10.0, 3.0])
+    for _ in range(1000):
+        rows, ref_rows = [], []
+        gauge = rng.random() < 0.6
+        for i in range(int(rng.integers(0, 7))):
+            kind = ["vehicle", "lane", "obstacle"][int(rng.integers(3))]
+            a = rng.normal(0, 3, 2)
+            h = float(rng.uniform(-0.2, 5))
+            g = float(rng.uniform(0, 2)) if kind == "lane" and gauge else 0.0
+            args = (a, float(rng.uniform(0.2, 5)) * h, h, i + 1, kind, g)
+            rows.append(BarrierRow(*args))
+            ref_rows.append(ref_cbf.BarrierRow(*args))
+        clf = (rng.normal(0, 3, 2), float(rng.normal(0, 10)))
+        q = float(rng.uniform(1, 200))
+        new = clf_cbf_qp(clf, rows, q, u_min, u_max)
+        ref = ref_cbf.clf_cbf_qp(clf, ref_rows, q, u_min, u_max)
+        assert (new.status, new.qp_status, new.fallback, new.active) == (
+            ref.status, ref.qp_status, ref.fallback, ref.active)
+        assert np.array_equal(new.u, ref.u) and new.mu == ref.mu
