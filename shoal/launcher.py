@@ -327,10 +327,7 @@ class Launcher:
                 security.write_dictionary(self.creds.dictionary_file, self.creds,
                                           near + ["router-2"])
                 security.write_dictionary(self.creds.directory / "dictionary-2", self.creds, far)
-                acls = {"router": security.acl_config(
-                            self.run_id, near, [("router-2", {"usernames": ["router-2"]}, far)]),
-                        "router-2": security.acl_config(
-                            self.run_id, far, [("router", {"zids": [zids["router"]]}, near)])}
+                acls = security.pair_acls(self.run_id, near, far, zids["router"])
                 args["router-2"] += ["--user", "router-2", "--password-file",
                                      str(self.creds.password_file("router-2"))]
             for name in names:

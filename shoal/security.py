@@ -125,6 +125,13 @@ def acl_config(run: str, users: list[str], peers: list[Peer] | None = None) -> d
             "subjects": subjects, "policies": policies}
 
 
+def pair_acls(run: str, near: list[str], far: list[str], router_zid: str) -> dict[str, Any]:
+    """The access control of two linked routers: `router` for its users (`near`) and
+    router-2's user; `router-2` for its users (`far`) and the router (by its Zenoh id)."""
+    return {"router": acl_config(run, near, [("router-2", {"usernames": ["router-2"]}, far)]),
+            "router-2": acl_config(run, far, [("router", {"zids": [router_zid]}, near)])}
+
+
 def router_extra(dictionary_file: Path, acl: dict[str, Any] | None) -> dict[str, Any]:
     extra: dict[str, Any] = {"transport/auth/usrpwd/dictionary_file": str(dictionary_file)}
     if acl is not None:

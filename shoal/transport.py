@@ -95,6 +95,31 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--zenoh-user", default=None, help="user name for Zenoh authentication")
     g.add_argument("--zenoh-password-file", default=None,
                    help="file holding the password for --zenoh-user")
+    add_config_argument(g)
+
+
+def add_config_argument(g: Any) -> None:
+    g.add_argument("--zenoh-config", default=None, metavar="FILE",
+                   help="JSON object of more Zenoh config paths and values applied over "
+                        "Shoal's defaults, e.g. the transport/link/tls/... keys of a TLS "
+                        "endpoint (docs/deployment.md); multicast scouting stays off")
+
+
+def config_file_extra(path: str | None) -> dict[str, Any]:
+    """The `--zenoh-config` file: {"transport/link/tls/root_ca_certificate": "ca.crt", ...}.
+    ValueError on a file that is not such an object or turns multicast scouting on."""
+    if not path:
+        return {}
+    try:
+        extra = json.loads(open(path).read())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"--zenoh-config {path}: {exc}") from None
+    if not isinstance(extra, dict) or not all(isinstance(k, str) for k in extra):
+        raise ValueError(f"--zenoh-config {path}: expected a JSON object of config paths")
+    if extra.get("scouting/multicast/enabled") is True:
+        raise ValueError(f"--zenoh-config {path}: multicast scouting stays off "
+                         "(docs/protocol.md)")
+    return extra
 
 
 def options_from_args(args: argparse.Namespace) -> ZenohOptions:
@@ -103,7 +128,8 @@ def options_from_args(args: argparse.Namespace) -> ZenohOptions:
         with open(args.zenoh_password_file) as fh:
             password = password_for(fh.read(), args.zenoh_user)
     return ZenohOptions(mode=args.zenoh_mode, connect=list(args.connect),
-                        listen=list(args.listen), user=args.zenoh_user, password=password)
+                        listen=list(args.listen), user=args.zenoh_user, password=password,
+                        extra=config_file_extra(getattr(args, "zenoh_config", None)))
 
 
 def password_for(text: str, user: str | None) -> str:

@@ -18,7 +18,13 @@ import threading
 import time
 
 from shoal.security import router_extra
-from shoal.transport import ZenohOptions, password_for, zenoh_config
+from shoal.transport import (
+    ZenohOptions,
+    add_config_argument,
+    config_file_extra,
+    password_for,
+    zenoh_config,
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -35,6 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--id", metavar="HEX", help="this router's Zenoh id (up to 32 hex digits)")
     p.add_argument("--user", help="user name to authenticate with at the routers it connects to")
     p.add_argument("--password-file", metavar="FILE", help="the password of --user")
+    add_config_argument(p)
     p.add_argument("--open-at", type=float, default=0.0, metavar="T",
                    help="open the session at wall-clock time T (UNIX seconds; default now)")
     p.set_defaults(func=_run)
@@ -55,6 +62,11 @@ def _run(args: argparse.Namespace) -> int:
         extra = {"access_control": acl}
     if args.id:
         extra["id"] = args.id
+    try:
+        extra.update(config_file_extra(args.zenoh_config))
+    except ValueError as exc:
+        print(f"router: {exc}", file=sys.stderr)
+        return 2
     password = None
     if args.password_file:
         try:
@@ -81,6 +93,8 @@ def _run(args: argparse.Namespace) -> int:
         print(f"router: cannot start: {exc}", file=sys.stderr, flush=True)
         return 1
     auth = "user/password authentication" if args.dictionary_file else "no authentication"
+    if any(ep.startswith(("tls/", "quic/")) for ep in opts.listen):
+        auth += ", TLS"
     print(f"router: listening on {', '.join(opts.listen)} ({auth}"
           f"{', access control' if acl else ''})", flush=True)
     while not stop.wait(0.5):
