@@ -53,7 +53,7 @@ from shoal.summary import RunData, build_summary
 from shoal.summary_router import outage_summary
 from shoal.transport import ZenohBus, ZenohOptions, free_port
 
-DEFAULT_SCENARIO = Path(__file__).resolve().parent.parent / "scenarios" / "default.toml"
+DEFAULT_SCENARIO = scenario_mod.DEFAULT_SCENARIO  # the shipped default.toml
 AGENT_EXIT_GRACE_S = 15.0
 STOP_GRACE_S = 20.0
 RESTART_UP_TIMEOUT_S = 15.0  # wall s the clock waits for a restarted process's token

@@ -15,7 +15,11 @@ from typing import Any
 
 import tomli_w
 
+from shoal import shipped
 from shoal.errors import ScenarioError
+
+# `shoal run` without a scenario: the shipped scenarios/default.toml (package data)
+DEFAULT_SCENARIO = shipped.shipped(shipped.SCENARIOS, "default")
 
 # Section -> defaults. A key not listed here is an error (catches typos), except in the
 # free-form tables `controller` and `params` (checked by the controllers).
@@ -264,12 +268,15 @@ def _check_vehicles(vehicles: list[dict[str, Any]], scenario: dict[str, Any]) ->
 
 def load(path: str | Path, sets: list[str] | None = None, features: bool = True) -> dict[str, Any]:
     """Read, override, resolve and validate a scenario file. Errors name the file.
-    `features=False` skips building the controllers (processes load an already checked file)."""
-    path = Path(path)
+    `features=False` skips building the controllers (processes load an already checked file).
+    A bare name that is not a file, such as `cpf_star`, reads the shipped scenario."""
+    arg, path = path, shipped.find(path, shipped.SCENARIOS)
     try:
         text = path.read_text()
     except OSError as exc:
-        raise ScenarioError("(file)", f"cannot read: {exc.strerror}", str(path)) from None
+        hint = shipped.not_found_hint(arg, shipped.SCENARIOS, "scenario") \
+            if isinstance(exc, FileNotFoundError) else ""
+        raise ScenarioError("(file)", f"cannot read: {exc.strerror}{hint}", str(path)) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

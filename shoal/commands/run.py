@@ -15,7 +15,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "per vehicle over Zenoh. Writes RUN_DIR/run.mcap, "
                                    "summary.json and scenario.toml.")
     p.add_argument("scenario", nargs="?", type=Path, default=DEFAULT_SCENARIO,
-                   help="scenario TOML (default scenarios/default.toml)")
+                   help="scenario TOML, or the name of a shipped one such as cpf_star "
+                        "(default: the shipped default.toml)")
     p.add_argument("--duration", type=float, help="sim seconds (overrides run.duration)")
     p.add_argument("--seed", type=int, help="random seed (overrides run.seed)")
     p.add_argument("--mode", choices=("lockstep", "realtime"), help="clock mode")

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from shoal import shipped
 from shoal.equilibria.problem import QuadraticProblem
 from shoal.errors import ScenarioError
 
@@ -167,11 +168,14 @@ def parse_problem(data: dict[str, Any]) -> ProblemFile:
 
 
 def load_problem(path: str | Path) -> ProblemFile:
-    path = Path(path)
+    """Read PROBLEM.toml; a bare name that is not a file, such as `integrator`, reads the
+    shipped problem (shoal/shipped.py)."""
+    arg, path = path, shipped.find(path, shipped.PROBLEMS)
     try:
         data = tomllib.loads(path.read_text())
     except FileNotFoundError:
-        raise ScenarioError("file", "not found", str(path)) from None
+        raise ScenarioError("file", "not found" + shipped.not_found_hint(
+            arg, shipped.PROBLEMS, "problem"), str(path)) from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError("toml", str(exc), str(path)) from None
     try:
