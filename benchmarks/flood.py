@@ -49,9 +49,18 @@ def run(out: Path, seconds: float, rate: float | None, mode: str,
     from fleet import fleet_session, reap, run_info, start_fleet, wait_for
 
     from proto import Keys
-    from shoal.fuzz import accounts, clock_ticks, flood, flood_pool, flood_targets
+    from shoal.fuzz import (
+        accounts,
+        clock_ticks,
+        flood,
+        flood_pool,
+        flood_targets,
+        path_listeners,
+        subscriptions,
+    )
     from shoal.launcher import STOP_GRACE_S
     from shoal.scenario import load
+    from shoal.transport import _matches
 
     sc = load(scenario)
     ids = [v["id"] for v in sc["vehicles"]]
@@ -73,6 +82,7 @@ def run(out: Path, seconds: float, rate: float | None, mode: str,
                 for p in json.loads((out / "processes.json").read_text())}
         pids["launcher"] = proc.pid
         pool = flood_pool(flood_targets(keys, ids, bool(sc["priorities"])), ids, seed=1)
+        peers = [len(list(bus.session.info.peers_zid()))]
         tick0, wall0 = ticks[-1], time.monotonic()
         t_sigint = [0.0]
         gone: dict[str, float] = {}
@@ -88,6 +98,7 @@ def run(out: Path, seconds: float, rate: float | None, mode: str,
                 t_sigint[0] = time.monotonic()
                 ticks_at_stop.append(ticks[-1])
                 puts[1] = puts[0]
+                peers.append(len(list(bus.session.info.peers_zid())))
                 proc.send_signal(signal.SIGINT)
             return proc.poll() is not None
 
@@ -112,6 +123,13 @@ def run(out: Path, seconds: float, rate: float | None, mode: str,
     world = json.loads((out / "stats" / "world.json").read_text())
     acc = accounts(out / "stats")
     procs = {f"{p['role']}-{p['id']}" if p["id"] else p["role"]: p for p in s["processes"]}
+    subs = subscriptions(keys, bool(sc["priorities"]), path_listeners(sc) > 0)
+    for name, a in acc.items():  # flood messages put on its keys that never reached it: lost
+        # inside Zenoh (a lower bound: honest traffic on the same keys is not subtracted)
+        flood_to_it = sum(n for key, n in result["sent"].items()
+                          if any(_matches(e, key) for e in subs[name.split("-")[0]]))
+        a["flood_sent_to_it"] = flood_to_it
+        a["lost_in_zenoh_at_least"] = max(0, flood_to_it - a["arrived"])
     return {
         "mode": mode, "scenario": str(scenario), "flood_seconds": round(flood_wall, 1),
         "sent": result["total"], "sent_before_stop": puts[1],
@@ -122,6 +140,7 @@ def run(out: Path, seconds: float, rate: float | None, mode: str,
         "ticks_per_s_in_flood": round(((ticks_at_stop or [tick0])[0] - tick0) / flood_wall, 1)
         if flood_wall > 0 else None,
         "links_closed_before_stop": sum(t < t_sigint[0] for t in links_closed),
+        "flooder_peers_before_after": peers,
         "lockstep_timeouts": world.get("lockstep_timeouts"),
         "late_commands": world.get("late_commands"),
         "failsafe_events": world.get("failsafe_events"),
@@ -141,9 +160,10 @@ def print_table(r: dict[str, Any]) -> None:
           f"{r['ticks_at_stop']} ({r['ticks_per_s_in_flood']}/s), lockstep timeouts "
           f"{r['lockstep_timeouts']}, late commands {r['late_commands']}, failsafes "
           f"{r['failsafe_events']}, flooder links closed before the stop "
-          f"{r['links_closed_before_stop']}")
-    cols = ("arrived", "used", "rejected", "undecodable", "malformed_before_decode",
-            "inbox_dropped", "left_at_stop")
+          f"{r['links_closed_before_stop']}, its peers before/at the stop "
+          f"{r['flooder_peers_before_after']}")
+    cols = ("flood_sent_to_it", "arrived", "used", "rejected", "undecodable",
+            "malformed_before_decode", "inbox_dropped", "left_at_stop", "lost_in_zenoh_at_least")
     print(f"{'process':<12} " + " ".join(f"{c[:12]:>12}" for c in cols)
           + f" {'balanced':>8} {'stop_s':>7} {'exit':>5}")
     for name, p in r["processes"].items():

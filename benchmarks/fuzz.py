@@ -1,6 +1,7 @@
 """Fuzz benchmark: a live default-scenario fleet under 10^4 bad messages on every key it
 subscribes to (shoal/fuzz.py). Prints a table (per key: sent, receivers) and the totals, and
 writes benchmarks/results/fuzz.json: sent, expected and counted drops, crashes, publish rate.
+Paced by the fleet's ticks; the unpaced flood is benchmarks/flood.py.
 
     .venv/bin/python -m benchmarks.fuzz [--per-key 10000] [--out FILE]
 """
@@ -31,7 +32,6 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "fuzz.json")
     ap.add_argument("--pace-every", type=int, default=50,
                     help="rounds (one message per key) between waits for the fleet's next tick")
-    ap.add_argument("--flood", action="store_true", help="no pacing: as fast as possible")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
@@ -52,7 +52,7 @@ def main() -> int:
                 wait_for(lambda: ticks[-1] > n, "the fleet's next tick", timeout=120)
 
             result = fuzz(bus.publish, targets, args.per_key, seed=1,
-                          pace=None if args.flood else next_tick, pace_every=args.pace_every)
+                          pace=next_tick, pace_every=args.pace_every)
             after = ticks[-1]
             wait_for(lambda: ticks[-1] > after + 50, "the fleet to keep ticking", timeout=600)
             drain_s = time.perf_counter() - t0
@@ -66,7 +66,7 @@ def main() -> int:
     for t in targets:
         print(f"{t.key.split('/', 2)[2]:<40} {result['sent'][t.key]:>7} {t.receivers:>9}")
     report = {
-        "per_key": args.per_key, "keys": len(targets), "flood": args.flood,
+        "per_key": args.per_key, "keys": len(targets),
         "sent": sum(result["sent"].values()),
         "expected_drops": result["expected_drops"],
         "malformed_dropped": s["messages"]["malformed_dropped"],

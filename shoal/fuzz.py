@@ -315,3 +315,13 @@ def two_vehicle_scenario(source: Path, dest: Path) -> Path:
     sc["vehicles"] = sc["vehicles"][:2]
     dest.write_text(tomli_w.dumps(sc))
     return dest
+
+
+def subscriptions(keys: Keys, gate: bool, paths: bool) -> dict[str, list[str]]:
+    """The key expressions each role subscribes to (docs/protocol.md): `gate` the scenario's
+    priorities gate (the supervisor then follows the TickRecord, else the progress Clock),
+    `paths` whether the agents' controllers hear every vehicle's PathInfo."""
+    return {"world": [keys.cmd("*"), keys.control],
+            "agent": [keys.clock, keys.priorities] + ([keys.path("*")] if paths else []),
+            "supervisor": [keys.record if gate else keys.progress],
+            "recorder": [keys.record, keys.priorities, keys.control, keys.events]}
