@@ -153,6 +153,7 @@ class RunOptions:
     connect: list[str] = field(default_factory=list)
     listen: list[str] = field(default_factory=list)
     mavlink: str | None = None
+    targets_as_traffic: bool = False  # the MAVLink bridge sends targets as AIS_VESSEL
     foxglove: int | None = None  # port of the live Foxglove bridge
     origin: str | None = None  # --origin LAT,LON[,ALT]: world.origin of the run
     quiet: bool = False
@@ -367,7 +368,8 @@ class Launcher:
         if self.opts.mavlink:
             from shoal.commands.bridge import bridge_argv
 
-            self.child("bridge", 0, [*bridge_argv(self.opts.mavlink), *common, *rest],
+            traffic = ["--targets-as-traffic"] if self.opts.targets_as_traffic else []
+            self.child("bridge", 0, [*bridge_argv(self.opts.mavlink), *traffic, *common, *rest],
                        home="router")
         if self.opts.foxglove is not None:
             from shoal.commands.bridge import foxglove_argv

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from shoal.commands.bridge import DEFAULT_FOXGLOVE_PORT
+from shoal.errors import ShoalError
 from shoal.launcher import DEFAULT_SCENARIO, Launcher, RunOptions, print_summary
 
 
@@ -35,6 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="extra Zenoh endpoint to listen on")
     p.add_argument("--mavlink", metavar="URL", help="start the MAVLink bridge, e.g. "
                                                     "udpout:127.0.0.1:14550")
+    p.add_argument("--targets-as-traffic", action="store_true",
+                   help="with --mavlink: send the targets as AIS_VESSEL traffic (from the first "
+                        "vehicle) instead of as MAVLink systems of their own")
     p.add_argument("--foxglove", nargs="?", type=int, const=DEFAULT_FOXGLOVE_PORT,
                    default=None, metavar="PORT",
                    help="serve the fleet live to Foxglove on ws://127.0.0.1:PORT (default "
@@ -55,11 +59,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    if args.targets_as_traffic and not args.mavlink:
+        raise ShoalError("--targets-as-traffic needs --mavlink URL (it is the MAVLink bridge's)")
     opts = RunOptions(scenario=args.scenario, sets=args.sets, duration=args.duration,
                       seed=args.seed, mode=args.mode, out=args.out,
                       router=args.router or args.routers is not None, routers=args.routers or 1,
                       connect=args.connect, listen=args.listen, mavlink=args.mavlink,
                       foxglove=args.foxglove, origin=args.origin, quiet=args.quiet,
+                      targets_as_traffic=args.targets_as_traffic,
                       faults=args.faults, auth=args.auth, credentials=args.credentials)
     launcher = Launcher(opts)
     code = launcher.run()
