@@ -39,6 +39,9 @@ CUT = {"model": "bernoulli", "p": 1.0}
 RESTART_ROLES = ("agent", "supervisor", "recorder", "bridge")
 ROUTERS = ("router", "router-2")  # killed and always restarted (never by the [restart] policy)
 LAUNCHER_KINDS = ("kill", "freeze", "router_link")  # carried out by the launcher
+# an agent stops after this many wall s without the world's liveliness token
+# (agents/process.py WORLD_GONE_GRACE_S): a router away that long ends the fleet
+AGENT_WORLD_GRACE_S = 5.0
 
 
 @dataclass(frozen=True)
@@ -123,8 +126,13 @@ def parse_fault(table: Any, key: str, ids: list[int]) -> Fault:
         if "process" not in table:
             raise ScenarioError(f"{key}.process", "missing")
         ra = table.get("restart_after")
-        return Fault(kind, at, _process(f"{key}.process", table["process"], ids, kind),
-                     restart_after=None if ra is None else _number(f"{key}.restart_after", ra))
+        process = _process(f"{key}.process", table["process"], ids, kind)
+        ra = None if ra is None else _number(f"{key}.restart_after", ra)
+        if process in ROUTERS and ra is not None and ra >= AGENT_WORLD_GRACE_S:
+            raise ScenarioError(f"{key}.restart_after", f"a router away for {ra:g} s ends the "
+                                f"fleet: agents stop {AGENT_WORLD_GRACE_S:g} s after losing the "
+                                "world's token (docs/deployment.md)")
+        return Fault(kind, at, process, restart_after=ra)
     if "duration" not in table:
         raise ScenarioError(f"{key}.duration", "missing: how long the fault lasts (s)")
     duration = _number(f"{key}.duration", table["duration"])

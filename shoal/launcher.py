@@ -37,6 +37,7 @@ from shoal import scenario as scenario_mod
 from shoal import security
 from shoal.errors import ShoalError
 from shoal.faults import (
+    AGENT_WORLD_GRACE_S,
     LAUNCHER_KINDS,
     ROUTERS,
     Action,
@@ -763,8 +764,14 @@ class Launcher:
             return 130
         if failure is not None:
             code = failure.proc.returncode
-            raise RunFailed(f"{failure.name} (pid {failure.proc.pid}) exited with code {code}: "
-                            f"{failure.last_error() or 'no output'} (log: {failure.log}); "
+            hint = ""
+            outage = self.outage or (self.outages[-1] if self.outages else None)
+            if outage is not None and failure.role == "agent" and code == 0:
+                hint = (f" after the {outage['kind'].replace('_', ' ')} of {outage['process']} "
+                        f"at t = {outage['t']:g} s: an agent stops {AGENT_WORLD_GRACE_S:g} s "
+                        "after losing the world's token (docs/deployment.md)")
+            raise RunFailed(f"{failure.name} (pid {failure.proc.pid}) exited with code {code}"
+                            f"{hint}: {failure.last_error() or 'no output'} (log: {failure.log}); "
                             f"results so far in {self.run_dir}")
         bad = [c for c in self.children if c.proc.returncode not in (0,) and not c.injected
                and c is not self.lost_bridge]

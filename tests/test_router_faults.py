@@ -5,7 +5,7 @@ import pytest
 
 from shoal.cli import main
 from shoal.errors import ScenarioError
-from shoal.faults import Schedule, faults_from_scenario
+from shoal.faults import AGENT_WORLD_GRACE_S, Schedule, faults_from_scenario
 
 SC = {"vehicles": [{"id": 1}, {"id": 2}],
       "restart": {"agent": True, "supervisor": True, "recorder": True, "bridge": True,
@@ -28,6 +28,8 @@ def test_a_killed_router_is_restarted_after_its_wall_delay_and_a_cut_is_mended()
     ({"kind": "freeze", "process": "router", "at": 1, "duration": 2},
      "faults[0].process: a router can be killed (and is restarted), not freeze"),
     ({"kind": "router_link", "at": 1}, "faults[0].duration: missing"),
+    ({"kind": "kill", "process": "router", "at": 1, "restart_after": 5},
+     "faults[0].restart_after: a router away for 5 s ends the fleet"),
     ({"kind": "router_link", "at": 1, "duration": 0}, "faults[0].duration: must be positive"),
     ({"kind": "router_link", "at": 1, "duration": 2, "groups": [[1], [2]]},
      "faults[0].groups: unknown key for a router_link fault"),
@@ -50,3 +52,9 @@ def test_router_faults_need_their_topology(args, message, capsys, tmp_path):
     code = main(["run", *args, "--out", str(tmp_path / "r"), "--quiet"])
     err = capsys.readouterr().err
     assert code == 2 and message in err and err.count("\n") == 1
+
+
+def test_the_outage_limit_is_the_agents_grace():
+    from agents.process import WORLD_GONE_GRACE_S
+
+    assert AGENT_WORLD_GRACE_S == WORLD_GONE_GRACE_S
