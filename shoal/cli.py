@@ -17,7 +17,7 @@ talking over Eclipse Zenoh. Start with `shoal run` (the default scenario) and se
 
 COMMANDS = (
     "run", "world", "agent", "supervisor", "recorder", "router", "bridge",
-    "analyze", "simulate", "compare", "plot", "report", "faults", "recover",
+    "analyze", "simulate", "compare", "plot", "report", "faults", "recover", "summary",
 )
 
 LAUNCHERS = ("run", "faults")  # commands that start fleet processes

@@ -22,14 +22,14 @@ from shoal.node import json_default
 class RunData:
     run_dir: Path
     scenario: dict[str, Any]
-    processes: list[dict[str, Any]]
-    wall_time_s: float
+    processes: list[dict[str, Any]]  # the launcher's records ([] without one: compose)
+    wall_time_s: float | None  # the launcher's wall time (None without one)
     stats: dict[str, dict[str, Any]] = field(default_factory=dict)  # name -> stats json
     series: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)  # name -> arrays
 
     @classmethod
     def load(cls, run_dir: Path, scenario: dict[str, Any], processes: list[dict[str, Any]],
-             wall_time_s: float) -> RunData:
+             wall_time_s: float | None) -> RunData:
         data = cls(run_dir, scenario, processes, wall_time_s)
         for f in sorted((run_dir / "stats").glob("*.json")):
             data.stats[f.stem] = json.loads(f.read_text())
@@ -67,7 +67,7 @@ def basic(d: RunData) -> dict[str, Any]:
         "seed": d.scenario["run"]["seed"],
         "mode": d.scenario["run"]["mode"],
         "sim_time_s": sim,
-        "wall_time_s": round(d.wall_time_s, 3),
+        "wall_time_s": None if d.wall_time_s is None else round(d.wall_time_s, 3),
         "speed_ratio": round(sim / loop, 2) if loop > 0 else None,
         "processes": d.processes,
         "min_separation_m": _num(w.get("min_separation_m")),
