@@ -9,13 +9,14 @@ counts); everything else (decode, observe, step, publish) runs on the process's 
 `Node.run_until`, one message at a time, in arrival order.
 
 Bounded inbox (docs/faults.md, flood): each subscription may have at most INBOX_CAP of its
-messages waiting; one more is dropped and counted (`inbox_dropped`), so a flood on one key can
-neither grow the process's memory nor queue the other keys' messages (the world's Clock) behind
-an unbounded backlog, and a stop request is handled within a bounded time. Every message that
-reaches a callback is accounted, each term counted where it happens: `arrived` = `delivered`
-(handed to its handler) + `undecodable` + `malformed_before_decode` + `inbox_dropped` +
-`left_at_stop` (still queued when the process wrote its counters); of the delivered, `rejected`
-were decoded but refused by a handler's rule (a stale Clock, a foreign id), the rest used.
+messages (and INBOX_BYTES) waiting; one more is dropped and counted (`inbox_dropped`), so a
+flood on one key can neither grow the process's memory nor queue the other keys' messages (the
+world's Clock) behind an unbounded backlog, and a stop request is handled within a bounded time.
+Every message that reaches a callback is accounted, each term counted where it happens:
+`arrived` = `delivered` (handed to its handler) + `undecodable` + `malformed_before_decode` +
+`inbox_dropped` + `left_at_stop` (still queued when the process wrote its counters); of the
+delivered, `rejected` were decoded but refused by a handler's rule (a stale Clock, a foreign id),
+the rest used.
 Messages lost inside Zenoh (its queues, a closed link) never reach a callback and cannot be
 counted here.
 """
@@ -67,6 +68,10 @@ BLOCKING_CLASSES = frozenset({"clock", "cmd", "path", "priorities", "control"})
 # (S flooded subscriptions, c the main loop's cost per flood message, measured 2-4 us): with
 # S = 3, 12 ms, well inside one control period (docs/faults.md, flood).
 INBOX_CAP = 1024
+# Bytes of one subscription that may wait: INBOX_CAP messages of 16 KiB, over three times a
+# 50-vehicle Clock (4.7 kB) and ten times a Command with 50 active rows (1.5 kB); the inbox of a
+# process with S subscriptions then holds at most S x 16 MiB, whatever the flood's sizes.
+INBOX_BYTES = INBOX_CAP * 16 * 1024
 MAX_PAYLOAD = 1 << 20  # bytes: what proto.decode accepts at most
 # where a msgpack map's first key starts, by its first byte (fixmap, map16, map32)
 MAP_BODY = {**dict.fromkeys(range(0x80, 0x90), 1), 0xDE: 3, 0xDF: 5}
@@ -152,11 +157,12 @@ class _Intake:
     """One subscription's share of the inbox: its key class and how many of its messages are
     queued (both sides under the counters' intake lock)."""
 
-    __slots__ = ("cls", "queued")
+    __slots__ = ("cls", "queued", "queued_bytes")
 
     def __init__(self, cls: str) -> None:
         self.cls = cls
         self.queued = 0
+        self.queued_bytes = 0
 
 
 class StopEvent(threading.Event):
@@ -226,7 +232,8 @@ class Node:
     def _intake(self, key_expr: str, expected: Any, handler: Callable[[str, Any], None],
                 max_bytes: int | None) -> Callable[[str, bytes], None]:
         """The Zenoh callback of one subscription: count, reject what cannot be a message
-        (max_bytes None: nothing), drop beyond INBOX_CAP queued, hand over the rest."""
+        (max_bytes None: nothing), drop beyond INBOX_CAP or INBOX_BYTES queued, hand over the
+        rest."""
         intake = _Intake(key_class(key_expr))
         cls, c, lock = intake.cls, self.counters, self.counters.intake_lock
         put, now = self.inbox.put, time.monotonic
@@ -240,11 +247,13 @@ class Node:
                 c.arrived[cls] += 1
                 if max_bytes is not None and not looks_like(payload, prefix, max_bytes):
                     c.early_malformed[cls] += 1
-                elif intake.queued >= INBOX_CAP:
+                elif intake.queued >= INBOX_CAP \
+                        or intake.queued_bytes + len(payload) > INBOX_BYTES:
                     c.inbox_dropped[cls] += 1
                     return
                 else:  # queued under the lock: once the intake is closed nothing comes in
                     intake.queued += 1
+                    intake.queued_bytes += len(payload)
                     put((handler, expected, key, payload, now(), intake))
                     return
             c.malformed_message(key, DecodeError(
@@ -314,6 +323,7 @@ class Node:
         if intake is not None:
             with c.intake_lock:
                 intake.queued -= 1
+                intake.queued_bytes -= len(payload)
         self.payload = payload  # the bytes of the message being handled (the world forwards)
         if expected is ALIVE or expected is RAW:
             if intake is not None:
