@@ -10,21 +10,32 @@ install and a wheel alike. A path that exists is always used as given; a bare na
 from __future__ import annotations
 
 from importlib import resources
+from importlib.resources.abc import Traversable
 from pathlib import Path
+
+from shoal.errors import ShoalError
 
 SCENARIOS = "shoal.scenarios"
 PROBLEMS = "shoal.problems"
 
 
+def _files(package: str) -> Traversable:
+    try:
+        return resources.files(package)
+    except ModuleNotFoundError:  # an editable install made before the folders were packages
+        raise ShoalError(f"the package {package} is not installed: install Shoal again "
+                         "(in a source tree: pip install -e .)") from None
+
+
 def names(package: str) -> list[str]:
     """The shipped names (file stems) in `package`, sorted."""
-    return sorted(f.name.removesuffix(".toml") for f in resources.files(package).iterdir()
+    return sorted(f.name.removesuffix(".toml") for f in _files(package).iterdir()
                   if f.name.endswith(".toml"))
 
 
 def shipped(package: str, name: str) -> Path | None:
     """The shipped file `name` (with or without .toml) of `package`, or None."""
-    f = resources.files(package) / f"{name.removesuffix('.toml')}.toml"
+    f = _files(package) / f"{name.removesuffix('.toml')}.toml"
     # installed as files (a wheel, an editable install or the source tree), never zipped
     return Path(str(f)) if f.is_file() else None
 

@@ -11,7 +11,7 @@ from fleet import ROOT
 from shoal import scenario, shipped
 from shoal.cli import main
 from shoal.equilibria.problem_file import load_problem
-from shoal.errors import ScenarioError
+from shoal.errors import ScenarioError, ShoalError
 
 
 def test_every_scenario_and_problem_file_is_shipped_by_its_name():
@@ -72,3 +72,16 @@ def test_shoal_run_with_an_unknown_name_fails_with_one_line(tmp_path, monkeypatc
         "shoal run: nope: (file): cannot read: No such file or directory (nor a shipped scenario "
         "of that name; shipped: ")
     assert not (tmp_path / "runs").exists()  # refused before any run directory
+
+
+def test_an_install_without_the_packages_says_to_install_again(monkeypatch):
+    """An editable install made before scenarios/ and problems/ were packages has no finder
+    for them: one line saying what to do, not an import traceback."""
+    def missing(package):
+        raise ModuleNotFoundError(f"No module named {package!r}", name=package)
+
+    monkeypatch.setattr(shipped.resources, "files", missing)
+    with pytest.raises(ShoalError, match=r"^the package shoal.scenarios is not installed: "
+                                         r"install Shoal again \(in a source tree: pip install "
+                                         r"-e \.\)$"):
+        shipped.names(shipped.SCENARIOS)
