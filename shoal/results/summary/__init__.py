@@ -15,12 +15,14 @@ from shoal.results.summary.cpf import cpf
 from shoal.results.summary.data import RunData
 from shoal.results.summary.faults import fault_summary
 from shoal.results.summary.mpf import coordination, links, mpf_vehicles
+from shoal.results.summary.router import outage_summary
 from shoal.results.summary.safety import goals, safety
 from shoal.runtime.node import json_default
 
 SECTIONS: list[Callable[[RunData], dict[str, Any]]] = [basic, timing, vehicles, messages, qp, cpf,
                                                        mpf_vehicles, coordination, links,
-                                                       fault_summary, safety, goals]
+                                                       fault_summary, outage_summary, safety,
+                                                       goals]
 
 
 def build_summary(d: RunData) -> dict[str, Any]:

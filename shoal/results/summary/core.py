@@ -21,7 +21,7 @@ def basic(d: RunData) -> dict[str, Any]:
         "seed": d.scenario["run"]["seed"],
         "mode": d.scenario["run"]["mode"],
         "sim_time_s": sim,
-        "wall_time_s": round(d.wall_time_s, 3),
+        "wall_time_s": None if d.wall_time_s is None else round(d.wall_time_s, 3),
         "speed_ratio": round(sim / loop, 2) if loop > 0 else None,
         "processes": d.processes,
         "min_separation_m": num(w.get("min_separation_m")),

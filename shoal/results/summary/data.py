@@ -15,14 +15,14 @@ import numpy as np
 class RunData:
     run_dir: Path
     scenario: dict[str, Any]
-    processes: list[dict[str, Any]]
-    wall_time_s: float
+    processes: list[dict[str, Any]]  # the launcher's records ([] without one: compose)
+    wall_time_s: float | None  # the launcher's wall time (None without one)
     stats: dict[str, dict[str, Any]] = field(default_factory=dict)  # name -> stats json
     series: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)  # name -> arrays
 
     @classmethod
     def load(cls, run_dir: Path, scenario: dict[str, Any], processes: list[dict[str, Any]],
-             wall_time_s: float) -> RunData:
+             wall_time_s: float | None) -> RunData:
         data = cls(run_dir, scenario, processes, wall_time_s)
         for f in sorted((run_dir / "stats").glob("*.json")):
             data.stats[f.stem] = json.loads(f.read_text())
