@@ -16,7 +16,7 @@ PACKAGES = ("shoal", "agents", "simworld", "supervisor", "proto")
 # ground-station protocol, and any process (docs/architecture.md)
 FORBIDDEN_LIBS = ("zenoh", "msgpack", "mcap", "pymavlink", "foxglove")
 PROCESS_MODULES = ("shoal.runtime", "shoal.fleet", "shoal.recorder", "shoal.foxglove",
-                   "shoal.mavlink", "shoal.commands", "shoal.cli", "agents.process",
+                   "shoal.mavlink", "shoal.router", "shoal.commands", "shoal.cli", "agents.process",
                    "simworld.world", "supervisor.process", "proto")
 PURE = ["shoal.control", "shoal.geometry", "shoal.equilibria", "shoal.net", "supervisor.priority",
         "simworld.dynamics", "simworld.perception", "simworld.safety", "simworld.target",
@@ -175,7 +175,7 @@ def test_pure_math_really_loads_without_the_bus():
 @pytest.mark.parametrize("package,command", [
     ("agents", "agent"), ("simworld", "world"), ("supervisor", "supervisor"),
     ("shoal.recorder", "recorder"), ("shoal.mavlink", "bridge mavlink"),
-    ("shoal.foxglove", "bridge foxglove"), ("shoal.fleet.router", "router")])
+    ("shoal.foxglove", "bridge foxglove"), ("shoal.router", "router")])
 def test_every_process_runs_with_python_m(package, command):
     out = subprocess.run([sys.executable, "-m", package, "--help"], capture_output=True,
                          text=True, cwd=ROOT, timeout=120)

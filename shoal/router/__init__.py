@@ -1,0 +1,2 @@
+"""The Zenoh router process of the router topology (`shoal run --router`, compose).
+`python -m shoal.router` is `shoal router`."""
