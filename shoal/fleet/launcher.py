@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from proto import Clock, DecodeError, FleetControl, Keys, decode, encode
+from proto import Clock, DecodeError, Keys, decode
 from shoal import scenario as scenario_mod
 from shoal.errors import ShoalError
 from shoal.fleet import security
@@ -40,12 +40,11 @@ from shoal.fleet.faults import (
     AGENT_WORLD_GRACE_S,
     LAUNCHER_KINDS,
     ROUTERS,
-    Action,
-    Schedule,
     faults_from_scenario,
     link_overrides,
     parse_cli_fault,
 )
+from shoal.fleet.injector import FaultInjector
 from shoal.fleet.router_link import LinkRelay
 from shoal.mavlink.geo import origin_of, parse_origin
 from shoal.net import links_from_scenario
@@ -56,9 +55,6 @@ from shoal.runtime.transport import ZenohBus, ZenohOptions, free_port
 DEFAULT_SCENARIO = scenario_mod.DEFAULT_SCENARIO  # the shipped default.toml
 AGENT_EXIT_GRACE_S = 15.0
 STOP_GRACE_S = 20.0
-RESTART_UP_TIMEOUT_S = 15.0  # wall s the clock waits for a restarted process's token
-RESTART_UP_RETRIES = 2  # a restarted process not up by then is killed and started again
-ROUTER_PAUSE_TIMEOUT_S = 5.0  # lockstep: wall s to see the clock held before a router is killed
 
 
 FINAL_GRACE_S = 2.0  # wall s between an agent's exit on the final Clock and the launcher's view
@@ -235,16 +231,11 @@ class Launcher:
                                                     strict=True) if f.kind in LAUNCHER_KINDS]
         links_from_scenario(run_scenario)  # what the agents will build must be valid
         scenario_mod.dump(run_scenario, self.scenario_file)
-        self.schedule = Schedule(self.faults, self.scenario)
-        self.fault_log: list[dict[str, Any]] = []
         # the watcher session's callbacks only hand over; the main loop (`run`) handles them
         self.inbox: queue.SimpleQueue = queue.SimpleQueue()
         self.watcher: ZenohBus | None = None
-        self.waiting_up: dict[str, tuple[Child, float]] = {}  # alive key -> (child, deadline)
-        self.up_tries: dict[str, int] = {}  # alive key -> restarts of a process that never came up
         self.alive: set[str] = set()
         self.wait_timeouts: dict[str, int] = defaultdict(int)  # bounded waits that timed out
-        self.paused_by_us = False
         self.creds: security.FleetCredentials | None = None
         self.children: list[Child] = []
         self.progress_t = 0.0
@@ -253,9 +244,7 @@ class Launcher:
         self.progress_wall = time.monotonic()  # wall time the last Clock arrived
         self.router_ports: dict[str, int] = {}  # router name -> its port on 127.0.0.1
         self.link: LinkRelay | None = None  # two routers: router-2 -> router, cuttable
-        self.outage: dict[str, Any] | None = None  # the router outage under way
-        self.outages: list[dict[str, Any]] = []  # router kills and link cuts, when over
-        self.clock_held = 0  # paused Clocks seen since our last pause
+        self.injector = FaultInjector(self)
 
     def check_topology(self) -> None:
         """Router faults need the routers: a clear error before anything starts."""
@@ -397,11 +386,7 @@ class Launcher:
             return
         self.progress_t = msg.t
         self.progress_wall = time.monotonic()
-        self.clock_held += msg.paused
-        due = self.schedule.due(msg.t) if not msg.final else []
-        if due and self.watcher is not None:
-            for action in due:
-                self.execute(action, self.watcher)
+        self.injector.on_clock(msg.t, msg.paused, msg.final, self.watcher)
         if msg.final:
             self.final = True
 
@@ -423,189 +408,6 @@ class Launcher:
             except queue.Empty:
                 return
 
-    # --- faults ---
-    def find(self, process: str) -> Child | None:
-        return next((c for c in self.children if c.name == process), None)
-
-    def execute(self, action: Action, watcher: ZenohBus) -> None:
-        c = self.find(action.process)
-        entry = {"t": round(self.progress_t, 3), "at": action.t, "action": action.what,
-                 "process": action.process}
-        if c is None or c.proc is None:
-            entry["skipped"] = "no such process in this run"
-        elif action.what in ("kill", "cut", "mend") and c.role == "router":
-            if self.router_fault(action, c, watcher, entry):
-                return
-        elif action.what == "kill":
-            entry["pid"] = c.proc.pid
-            c.injected = True
-            c.signal_group(signal.SIGKILL)
-            c.proc.wait()
-            # its token may outlive it here for a moment: a restart must wait for the new one
-            self.alive.discard(Keys(self.run_id).alive(c.role, c.ident))
-        elif action.what == "restart":
-            if self.run_lockstep():
-                self.control(watcher, "pause")  # sim time waits while the process boots
-            c.restart()
-            entry.update(pid=c.proc.pid, incarnation=c.incarnation)
-            self.write_processes()
-            key = Keys(self.run_id).alive(c.role, c.ident)
-            self.alive.discard(key)  # the old token, routed through another peer, came late
-            self.waiting_up[key] = (c, time.monotonic() + RESTART_UP_TIMEOUT_S)
-            self.up_tries[key] = 0
-        elif action.what in ("stop", "cont"):
-            entry["pid"] = c.proc.pid
-            c.signal_group(signal.SIGSTOP if action.what == "stop" else signal.SIGCONT)
-            c.frozen = action.what == "stop"
-        self.fault_log.append(entry)
-
-    # --- router faults (docs/deployment.md, "Losing a router") ---
-    def sim_now(self) -> float:
-        """Sim time now as the launcher knows it: the last Clock's, plus (realtime) the wall
-        time since, which is the world's schedule while no Clock reaches the launcher."""
-        if self.run_lockstep():
-            return self.progress_t
-        return self.progress_t + time.monotonic() - self.progress_wall
-
-    def router_fault(self, action: Action, c: Child, watcher: ZenohBus,
-                     entry: dict[str, Any]) -> bool:
-        """Start a router kill or a link cut (`mend` ends a cut). Returns True if the fault
-        log entry is written later (a kill in lockstep waits for the clock to hold)."""
-        if action.what == "mend":
-            self.link.mend()
-            if self.outage is not None and self.outage["kind"] == "router_link":
-                self.outage.update(phase="rejoining", deadline=time.monotonic()
-                                   + RESTART_UP_TIMEOUT_S)
-            return False
-        if self.outage is not None:
-            entry["skipped"] = "another router outage is under way"
-            return False
-        self.outage = {"kind": "router_kill" if action.what == "kill" else "router_link",
-                       "process": c.name, "at": action.t, "t": round(self.progress_t, 3),
-                       "expect": set(self.alive), "entry": entry, "child": c,
-                       "delay": action.delay}
-        if action.what == "cut":
-            self.link.cut()
-            self.outage.update(phase="down", wall=time.monotonic())
-            return False
-        if self.run_lockstep():  # sim time holds while the router is down
-            self.clock_held = 0
-            self.control(watcher, "pause")
-            self.outage.update(phase="pausing",
-                               deadline=time.monotonic() + ROUTER_PAUSE_TIMEOUT_S)
-            return True
-        self.kill_router()
-        return True
-
-    def kill_router(self) -> None:
-        """SIGKILL the router and start its next incarnation at once, which opens its session
-        `delay` wall s later (`--open-at`): the outage is the delay, not the delay plus the
-        interpreter's start-up (1.6 s on a loaded 2-core machine)."""
-        o = self.outage
-        c: Child = o["child"]
-        o["entry"].update(t=round(self.progress_t, 3), pid=c.proc.pid)
-        c.injected = True
-        c.signal_group(signal.SIGKILL)
-        c.proc.wait()
-        o.update(phase="down", wall=time.monotonic(), t=round(self.progress_t, 3))
-        self.fault_log.append(o["entry"])
-        c.restart(["--open-at", f"{time.time() + o['delay']:.3f}"])
-        self.write_processes()
-        o["deadline"] = o["wall"] + o["delay"] + RESTART_UP_TIMEOUT_S
-
-    def service_router(self, watcher: ZenohBus) -> None:
-        """Carry a router outage through its phases: pausing (lockstep: the clock must hold
-        first, two paused Clocks, at most ROUTER_PAUSE_TIMEOUT_S, counted `router_pause`),
-        down (until the new router listens, or the cut is mended), rejoining (until every
-        liveliness token seen before the fault is back, at most RESTART_UP_TIMEOUT_S, else
-        `up_timeout`, counted), then the clock resumes and the outage is reported."""
-        o = self.outage
-        if o is None:
-            return
-        now = time.monotonic()
-        if o["phase"] == "pausing":
-            # the world's second paused Clock: what it put before holding (the last tick's
-            # TickRecord goes out after the first) has passed the router
-            if self.clock_held >= 2 or now > o["deadline"]:
-                if self.clock_held < 2:
-                    self.wait_timeouts["router_pause"] += 1
-                self.kill_router()
-            return
-        c: Child = o["child"]
-        if o["phase"] == "down" and o["kind"] == "router_kill":
-            if c.proc.poll() is not None:
-                return  # died on its own: failed_child reports it
-            with socket.socket() as sock:
-                if sock.connect_ex(("127.0.0.1", self.router_ports[c.name])) != 0:
-                    if now > o["deadline"]:
-                        self.wait_timeouts["router_listening"] += 1
-                        o["phase"] = "rejoining"
-                    return
-            o.update(phase="rejoining", listening_s=round(now - o["wall"], 3),
-                     deadline=now + RESTART_UP_TIMEOUT_S)
-            self.fault_log.append({"t": round(self.sim_now(), 3), "action": "restart",
-                                   "process": c.name, "incarnation": c.incarnation,
-                                   "pid": c.proc.pid})
-        if o["phase"] != "rejoining":
-            return
-        missing = o["expect"] - self.alive
-        if missing and now <= o["deadline"]:
-            return
-        self.fault_log.append({"t": round(self.sim_now(), 3),
-                               "action": "up_timeout" if missing else "up",
-                               "process": c.name, "incarnation": c.incarnation})
-        row = {k: o[k] for k in ("kind", "process", "at", "t")}
-        row.update(t_back=round(self.sim_now(), 3), wall_s=round(now - o["wall"], 3),
-                   missing=sorted(missing))
-        if "listening_s" in o:
-            row["listening_s"] = o["listening_s"]
-        self.outages.append(row)
-        self.outage = None
-        if self.paused_by_us and not self.waiting_up:
-            self.control(watcher, "resume")
-
-    def run_lockstep(self) -> bool:
-        return self.scenario["run"]["mode"] == "lockstep"
-
-    def control(self, watcher: ZenohBus, action: str) -> None:
-        watcher.publish(Keys(self.run_id).control, encode(FleetControl(action=action,
-                                                                       source="launcher")))
-        self.paused_by_us = action == "pause"
-
-    def service_faults(self, watcher: ZenohBus) -> Child | None:
-        """Resume the clock once every restarted process is alive again. One whose token was
-        not seen within RESTART_UP_TIMEOUT_S is started again (`up_retry`, at most
-        RESTART_UP_RETRIES times), then the clock resumes anyway (`up_timeout`).
-        Returns a restarted child that died before coming up."""
-        now = time.monotonic()
-        for key, (c, deadline) in list(self.waiting_up.items()):
-            if key in self.alive:
-                del self.waiting_up[key]
-                self.fault_log.append({"t": round(self.progress_t, 3), "action": "up",
-                                       "process": c.name, "incarnation": c.incarnation})
-            elif c.proc.poll() is not None:
-                return c
-            elif now > deadline and self.up_tries.get(key, 0) < RESTART_UP_RETRIES:
-                # never joined the fleet (seen: a restarted peer that received nothing for
-                # 20 s): start it once more, as a new incarnation
-                self.up_tries[key] = self.up_tries.get(key, 0) + 1
-                c.injected = True  # killed by the launcher on purpose (record: fault_killed)
-                c.signal_group(signal.SIGKILL)
-                c.proc.wait()
-                c.restart()
-                self.write_processes()
-                self.waiting_up[key] = (c, time.monotonic() + RESTART_UP_TIMEOUT_S)
-                self.fault_log.append({"t": round(self.progress_t, 3), "action": "up_retry",
-                                       "process": c.name, "incarnation": c.incarnation,
-                                       "pid": c.proc.pid})
-            elif now > deadline:
-                del self.waiting_up[key]
-                self.fault_log.append({"t": round(self.progress_t, 3), "action": "up_timeout",
-                                       "process": c.name, "incarnation": c.incarnation})
-        if self.paused_by_us and not self.waiting_up and self.outage is None:
-            self.control(watcher, "resume")
-        return None
-
     def write_processes(self) -> None:
         (self.run_dir / "processes.json").write_text(json.dumps(
             [c.record() for c in self.children], indent=1))
@@ -616,17 +418,6 @@ class Launcher:
         (self.run_dir / "stats" / "launcher.json").write_text(json.dumps(
             {"role": "launcher", "id": 0, "cpu_s": time.process_time(),
              "wait_timeouts": dict(self.wait_timeouts)}, indent=1))
-
-    def write_fault_log(self) -> None:
-        if self.outage is not None and "wall" in self.outage:  # still under way at the end
-            o = self.outage
-            self.outages.append({**{k: o[k] for k in ("kind", "process", "at", "t")},
-                                 "t_back": None, "wall_s": None,
-                                 "missing": sorted(o["expect"] - self.alive)})
-            self.outage = None
-        (self.run_dir / "faults.json").write_text(json.dumps(
-            {"planned": [f.as_dict() for f in self.faults], "log": self.fault_log,
-             "outages": self.outages}, indent=1))
 
     def show_progress(self, wall0: float, last: list[float]) -> None:
         """A progress line on stderr (stdout keeps the results): sim time, percent, speed and
@@ -716,15 +507,15 @@ class Launcher:
             # process faults are timed in sim time: every tick's Clock; else the world's
             # progress Clock (a few per wall second) is enough for the progress line
             keys = Keys(self.run_id)
-            watcher.subscribe(keys.clock if self.schedule.actions else keys.progress,
+            watcher.subscribe(keys.clock if self.injector.schedule.actions else keys.progress,
                               lambda key, payload: put(("clock", key, payload)))
             world = self.by_role("world")[0]
             last = [-1e9]
             while world.proc.poll() is None:
-                failure = self.failed_child(False) or self.service_faults(watcher)
+                failure = self.failed_child(False) or self.injector.service_faults(watcher)
                 if failure:
                     break
-                self.service_router(watcher)
+                self.injector.service_router(watcher)
                 self.show_progress(wall0, last)
                 self.pump(0.2)
             if failure is None and world.proc.returncode not in (0, None):
@@ -746,7 +537,7 @@ class Launcher:
             if self.link is not None:
                 self.link.close()
         wall = time.monotonic() - wall0
-        self.write_fault_log()
+        self.injector.write_log()
         self.write_stats()
         if any(c.role == "recorder" and (c.incarnation or c.injected) for c in self.children):
             from shoal.recorder.recover import recover
@@ -761,7 +552,8 @@ class Launcher:
         if failure is not None:
             code = failure.proc.returncode
             hint = ""
-            outage = self.outage or (self.outages[-1] if self.outages else None)
+            inj = self.injector
+            outage = inj.outage or (inj.outages[-1] if inj.outages else None)
             if outage is not None and failure.role == "agent" and code == 0:
                 hint = (f" after the {outage['kind'].replace('_', ' ')} of {outage['process']} "
                         f"at t = {outage['t']:g} s: an agent stops {AGENT_WORLD_GRACE_S:g} s "
