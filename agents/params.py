@@ -14,6 +14,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from shoal.checks import number
 from shoal.defaults import setting
 from shoal.errors import ScenarioError
 
@@ -87,9 +88,7 @@ def param(params: dict[str, Any], name: str, default: Any, key: str) -> Any:
             raise ScenarioError(f"{key}.{name}", "expected true or false")
         return val
     if isinstance(default, (int, float)):
-        if isinstance(val, bool) or not isinstance(val, (int, float)) or not np.isfinite(val):
-            raise ScenarioError(f"{key}.{name}", f"expected a number, got {val!r}")
-        return float(val)
+        return number(f"{key}.{name}", val)
     if isinstance(default, (list, tuple, np.ndarray)):
         arr = np.asarray(val, dtype=float) if _is_numeric_list(val) else None
         if arr is None or arr.shape != np.shape(default) or not np.all(np.isfinite(arr)):

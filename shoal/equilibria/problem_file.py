@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from shoal import shipped
+from shoal.checks import number
 from shoal.equilibria.problem import QuadraticProblem
 from shoal.errors import ScenarioError
 
@@ -58,12 +59,7 @@ def _hessian(value: Any, key: str, n: int) -> np.ndarray:
 
 
 def _number(table: dict, name: str, key: str, default: float, positive: bool = True) -> float:
-    v = table.get(name, default)
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
-        raise ScenarioError(f"{key}.{name}", f"expected a number, got {v!r}")
-    if positive and v <= 0:
-        raise ScenarioError(f"{key}.{name}", "must be > 0")
-    return float(v)
+    return number(f"{key}.{name}", table.get(name, default), positive=positive)
 
 
 def _table(data: dict, name: str, required: bool = True) -> dict:

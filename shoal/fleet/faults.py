@@ -19,11 +19,11 @@ is down; docs/deployment.md, "Losing a router").
 
 from __future__ import annotations
 
-import math
 import tomllib
 from dataclasses import dataclass, field
 from typing import Any
 
+from shoal.checks import number
 from shoal.errors import ScenarioError
 
 KINDS = ("kill", "freeze", "partition", "target_link", "loss", "router_link")
@@ -70,11 +70,8 @@ class Fault:
 
 
 def _number(key: str, v: Any, lo: float = 0.0) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ScenarioError(key, f"expected a number, got {v!r}")
-    if v < lo:
-        raise ScenarioError(key, f"must be >= {lo:g}, got {v!r}")
-    return float(v)
+    """Times and durations of a fault table: >= 0 unless said otherwise."""
+    return number(key, v, lo)
 
 
 def _process(key: str, v: Any, ids: list[int], kind: str) -> str:

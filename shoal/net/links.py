@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from shoal.checks import number as _number
 from shoal.defaults import setting
 from shoal.errors import ScenarioError
 
@@ -44,14 +45,6 @@ LOSS_PARAMS: dict[str, dict[str, Any]] = {
     "distance": {"router": [0.0, 0.0], "d0": 50.0, "d1": 200.0, "p_min": 0.0, "p_max": 1.0},
 }
 PROBABILITIES = {"p", "p_gb", "p_bg", "loss_good", "loss_bad", "p_min", "p_max"}
-
-
-def _number(key: str, v: Any, lo: float | None = None, hi: float | None = None) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
-        raise ScenarioError(key, f"expected a number, got {v!r}")
-    if (lo is not None and v < lo) or (hi is not None and v > hi):
-        raise ScenarioError(key, f"must be in [{lo}, {hi if hi is not None else 'inf'}]")
-    return float(v)
 
 
 def validate_loss(table: Any, key: str) -> dict[str, Any]:
