@@ -94,6 +94,7 @@ class World:
         self.paused = False
         self.log = SeriesLog()
         self.timeouts = 0
+        self.clock_t = 0.0  # sim time of the last Clock put
         # the tick's TickRecord: its Clock and every Command received since the last record
         self.record_keys: list[str] = []
         self.record_payloads: list[bytes] = []
@@ -148,8 +149,7 @@ class World:
     # --- helpers ---
     def event(self, level: str, text: str) -> None:
         self.node.publish(self.node.keys.events,
-                          Event(t=max(self.tick, 0) * self.dt, level=level, source="world",
-                                text=text))
+                          Event(t=self.clock_t, level=level, source="world", text=text))
 
     def wait_startup(self) -> bool:
         need = {f"agent/{vid}" for vid in self.ids} | set(self.wait_for)
@@ -187,6 +187,7 @@ class World:
         """Put a Clock, keep it for the tick's record, and tell the launcher the progress
         (at most every PROGRESS_S wall, and the final one)."""
         keys = self.node.keys
+        self.clock_t = clock.t  # events carry the sim time of the last Clock (also paused)
         self.record_keys.append(keys.clock)
         self.record_payloads.append(self.node.publish(keys.clock, clock))
         now = time.monotonic()

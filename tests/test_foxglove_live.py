@@ -36,6 +36,7 @@ from shoal.cli import main
 from shoal.errors import ShoalError
 from shoal.foxglove.live import MAX_BEHIND, LiveFoxglove
 from shoal.mavlink.geo import Origin, geodetic_from_local
+from shoal.results.recording import load_recording
 from shoal.runtime.attach import attach
 from shoal.runtime.transport import MemoryBus, free_port
 from shoal.scenario import load
@@ -286,6 +287,15 @@ def test_run_foxglove_serves_the_fleet_in_sim_time(watched_run):
 def test_pause_from_foxglove_holds_sim_time(watched_run):
     assert set(watched_run["held_times"]) == {watched_run["t_pause"]}
     assert watched_run["tf_while_paused"] == 0
+
+
+@pytest.mark.e2e
+def test_the_world_stamps_pause_and_resume_events_with_the_held_sim_time(watched_run):
+    rec = load_recording(watched_run["out"])
+    held = [e for e in rec.events if e.source == "world" and e.text.startswith("fleet ")]
+    assert [e.text.split()[1] for e in held][:2] == ["pause", "resume"]
+    # the clock held at t_pause (ns): both events carry that sim time, not 0
+    assert all(abs(e.t * 1e9 - watched_run["t_pause"]) < 1e6 for e in held[:2])
 
 
 @pytest.mark.e2e
