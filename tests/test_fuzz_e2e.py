@@ -6,7 +6,7 @@ import pytest
 from fleet import SCENARIOS, fleet_session, run_info, start_fleet, stop_fleet, wait_for
 
 from proto import Keys
-from shoal.fuzz import clock_ticks, fleet_targets, fuzz, path_listeners
+from shoal.fuzz import clock_ticks, fleet_targets, fuzz, path_listeners, two_vehicle_scenario
 from shoal.scenario import load
 
 pytestmark = pytest.mark.e2e
@@ -16,10 +16,11 @@ PER_KEY = 200
 
 def test_live_fuzzing_of_every_key_is_counted_and_harmless(tmp_path):
     out = tmp_path / "run"
-    proc = start_fleet(out, "--duration", "100000", "--seed", "2")
+    scenario = two_vehicle_scenario(SCENARIOS / "default.toml", tmp_path / "fuzz2.toml")
+    proc = start_fleet(out, str(scenario), "--duration", "100000", "--seed", "2")
     try:
         info = run_info(out)
-        sc = load(SCENARIOS / "default.toml")
+        sc = load(scenario)
         keys = Keys(info["run_id"])
         targets = fleet_targets(keys, [v["id"] for v in sc["vehicles"]], path_listeners(sc),
                                     bool(sc["priorities"]))
