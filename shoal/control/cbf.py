@@ -46,8 +46,8 @@ import numpy as np
 
 from shoal.control.pf import delta_eps, offset_point, rot
 from shoal.control.qp import solve_qp
-from shoal.geometry.ellipse import Ellipse, pair_barrier
-from shoal.geometry.lanes import SplineCurve, lane_barriers
+from shoal.geometry.ellipse import Ellipse, pair_barrier, pair_barrier_terms
+from shoal.geometry.lanes import SplineCurve, lane_barrier_terms
 
 ACTIVE_TOL = 1e-6  # a row with a.u + b below this is reported active
 
@@ -101,13 +101,12 @@ def vehicle_rows(own_id: int, pose: np.ndarray, axes: np.ndarray,
     rows = []
     for jid, (pose_j, axes_j) in neighbours.items():
         if own_id < jid:
-            pb = pair_barrier(pose, axes, pose_j, axes_j)
-            dp, dphi = pb.dh_dpi, pb.dh_dphii
+            h, _, gx, gy, dphi, _ = pair_barrier_terms(pose, axes, pose_j, axes_j)
+            dp = np.array([-gx, -gy])  # dh/dp_i
         else:
-            pb = pair_barrier(pose_j, axes_j, pose, axes)
-            dp, dphi = pb.dh_dpj, pb.dh_dphij
-        rows.append(BarrierRow(np.array([dp @ t_i, dphi]), 0.5 * beta * (pb.h - h_margin), pb.h,
-                               jid,
+            h, _, gx, gy, _, dphi = pair_barrier_terms(pose_j, axes_j, pose, axes)
+            dp = np.array([gx, gy])  # dh/dp_j
+        rows.append(BarrierRow(np.array([dp @ t_i, dphi]), 0.5 * beta * (h - h_margin), h, jid,
                                "vehicle"))
     return rows
 
@@ -143,10 +142,11 @@ def lane_rows(pose: np.ndarray, axes: np.ndarray, lanes: dict[int, SplineCurve],
         return []
     c, s = math.cos(float(pose[2])), math.sin(float(pose[2]))
     rows = []
-    for lid, lb in zip(lanes, lane_barriers(tuple(lanes.values()), pose, axes), strict=True):
-        a = np.array([float(lb.dh_dp[0]) * c + float(lb.dh_dp[1]) * s, lb.dh_dphi])  # (4.21)
-        rows.append(BarrierRow(a, beta * (lb.h - h_margin), lb.h, lid, "lane",
-                               beta * scaled_margin))
+    g = beta * scaled_margin
+    for lid, (h, _, gx, gy, dphi) in zip(lanes, lane_barrier_terms(tuple(lanes.values()), pose,
+                                                                   axes), strict=True):
+        a = np.array([gx * c + gy * s, dphi])  # (4.21)
+        rows.append(BarrierRow(a, beta * (h - h_margin), h, lid, "lane", g))
     return rows
 
 

@@ -239,6 +239,15 @@ class PairBarrier:
 def pair_barrier(pose_i: np.ndarray, axes_i: np.ndarray, pose_j: np.ndarray,
                  axes_j: np.ndarray) -> PairBarrier:
     """h_ij = min_rho h_i(E_j(rho)) (4.11), ellipses centred at the poses' [x, y]."""
+    h, rho, gx, gy, dphii, dphij = pair_barrier_terms(pose_i, axes_i, pose_j, axes_j)
+    return PairBarrier(h=h, rho=rho, dh_dpi=np.array([-gx, -gy]), dh_dphii=dphii,
+                       dh_dpj=np.array([gx, gy]), dh_dphij=dphij)
+
+
+def pair_barrier_terms(pose_i: np.ndarray, axes_i: np.ndarray, pose_j: np.ndarray,
+                       axes_j: np.ndarray) -> tuple[float, float, float, float, float, float]:
+    """`pair_barrier` in plain floats: (h, rho*, g_x, g_y, dh/dphi_i, dh/dphi_j) with
+    dh/dp_i = -g, dh/dp_j = g (4.15)-(4.16)."""
     ai, bi = float(axes_i[0]), float(axes_i[1])
     aj, bj = float(axes_j[0]), float(axes_j[1])
     phi_i, phi_j = float(pose_i[2]), float(pose_j[2])
@@ -259,9 +268,7 @@ def pair_barrier(pose_i: np.ndarray, axes_i: np.ndarray, pose_j: np.ndarray,
     dx, dy = cx + cj * lx - sj * ly, cy + sj * lx + cj * ly  # delta_i* = E_j(rho*) - p_i
     gx, gy = h00 * dx + h01 * dy, h01 * dx + h11 * dy  # g = H delta
     ex, ey = -sj * lx - cj * ly, cj * lx - sj * ly  # dE_j/dphi_j = R(phi_j) S local (4.14)
-    return PairBarrier(h=h, rho=rho, dh_dpi=np.array([-gx, -gy]),
-                       dh_dphii=dh_dphi_xy(dx, dy, phi_i, ai, bi),
-                       dh_dpj=np.array([gx, gy]), dh_dphij=ex * gx + ey * gy)  # (4.15)-(4.16)
+    return h, rho, gx, gy, dh_dphi_xy(dx, dy, phi_i, ai, bi), ex * gx + ey * gy
 
 
 def overlap(e1: Ellipse, e2: Ellipse) -> bool:

@@ -117,15 +117,11 @@ class SpanTable:
                             for j in range(n)] for i in range(n)])
         powers = self.width[:, None] ** np.arange(n)
         self.to_bern = powers[:, :, None] * conv_t  # (spans, n, n)
-        # the span polynomials and their Bernstein coefficients from one product w @ both
-        spans = len(self.start)
-        bern_basis = np.einsum("ksi,sij->ksj", self.basis.reshape(6, spans, n), self.to_bern)
-        self.both = np.concatenate([self.basis, bern_basis.reshape(6, -1)], axis=1)
-        self.size = spans * n
         self.width_list = self.width.tolist()
-        self.start_list = self.start.tolist()
         self.curve_list = self.curve_of.tolist()
-        self.x_list, self.y_list = x.tolist(), y.tolist()
+        self.start_list = self.start.tolist()
+        self.xy = np.concatenate([x, y])  # B(rho*) of all curves from one einsum
+        self.spans = len(self.start)
 
     def minima(self, h00: float, h01: float, h11: float, px: float, py: float
                ) -> list[SpanMinimum]:
@@ -133,10 +129,8 @@ class SpanTable:
         for H = [[h00, h01], [h01, h11]] and p = (px, py) (4.19)."""
         hpx, hpy = h00 * px + h01 * py, h01 * px + h11 * py
         w = np.array([0.5 * h00, h01, 0.5 * h11, -hpx, -hpy, 0.5 * (px * hpx + py * hpy) - 0.5])
-        both = w @ self.both
-        n = self.n
-        poly = both[: self.size].reshape(-1, n)
-        bern = both[self.size:].reshape(-1, n)  # (spans, n)
+        poly = (w @ self.basis).reshape(-1, self.n)
+        bern = np.matmul(poly[:, None, :], self.to_bern)[:, 0]  # (spans, n)
         starts, ends = poly[:, 0].tolist(), bern[:, -1].tolist()
         # per curve the first least start or end (starts before ends)
         best = []
@@ -174,13 +168,14 @@ class SpanTable:
                 b = best[curve_of[start[k]]]
                 if v < b[0]:  # roots come after every start and end: strictly less
                     b[:] = v, start[k], t
-        out = []
-        for v, j, t in best:
-            bx = by = 0.0
-            for cx, cy in zip(reversed(self.x_list[j]), reversed(self.y_list[j]), strict=True):
-                bx, by = bx * t + cx, by * t + cy  # B(rho*) (Horner)
-            out.append(SpanMinimum(float(v), self.start_list[j] + t, bx, by))
-        return out
+        sp = [b[1] for b in best]
+        tp = np.array([b[2] for b in best])[:, None] ** self.exps
+        # x and y rows in one einsum (each row's sum of products is the one it had alone)
+        bxy = np.einsum("ij,ij->i", self.xy[sp + [j + self.spans for j in sp]],
+                        np.concatenate([tp, tp])).tolist()
+        k, start = len(best), self.start_list
+        return [SpanMinimum(float(v), start[j] + t, bxy[i], bxy[k + i])
+                for i, (v, j, t) in enumerate(best)]
 
 
 _TABLES: dict[tuple[int, ...], SpanTable] = {}
@@ -276,6 +271,14 @@ def lane_barrier(curve: SplineCurve, pose: np.ndarray, axes: np.ndarray) -> Lane
 def lane_barriers(curves: tuple[SplineCurve, ...], pose: np.ndarray, axes: np.ndarray
                   ) -> list[LaneBarrier]:
     """`lane_barrier` for several curves at once (one `SpanTable` pass)."""
+    return [LaneBarrier(h=h, rho=rho, dh_dp=np.array([gx, gy]), dh_dphi=dphi)
+            for h, rho, gx, gy, dphi in lane_barrier_terms(curves, pose, axes)]
+
+
+def lane_barrier_terms(curves: tuple[SplineCurve, ...], pose: np.ndarray, axes: np.ndarray
+                       ) -> list[tuple[float, float, float, float, float]]:
+    """(hs_ik, rho*, dhs/dp_x, dhs/dp_y, dhs/dphi) per curve, in plain floats (4.19)-(4.20):
+    `lane_barriers` without the objects (the controllers' hot path)."""
     a, b = float(axes[0]), float(axes[1])
     phi = float(pose[2])
     h00, h01, h11 = quadratic_form(phi, a, b)  # H (4.8)
@@ -283,9 +286,8 @@ def lane_barriers(curves: tuple[SplineCurve, ...], pose: np.ndarray, axes: np.nd
     out = []
     for m in span_table(curves).minima(h00, h01, h11, px, py):
         dx, dy = m.x - px, m.y - py  # delta_i* = B_k(rho*) - p_i
-        out.append(LaneBarrier(h=m.h, rho=m.rho, dh_dp=np.array([-(h00 * dx + h01 * dy),
-                                                                -(h01 * dx + h11 * dy)]),
-                               dh_dphi=dh_dphi_xy(dx, dy, phi, a, b)))
+        out.append((m.h, m.rho, -(h00 * dx + h01 * dy), -(h01 * dx + h11 * dy),
+                    dh_dphi_xy(dx, dy, phi, a, b)))
     return out
 
 
