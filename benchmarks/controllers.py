@@ -1,6 +1,7 @@
 """In-process `Controller.step` cost per controller, before and after the step optimisation.
 
 Run: .venv/bin/python -m benchmarks.controllers [--samples N] [--out FILE] [--only NAME ...]
+                                              [--baseline DIR]
 
 Every case is a small closed loop built here from a scenario dict (no scenario file): the
 vehicles' controllers are stepped on changing observations (unicycles integrated along the
@@ -9,7 +10,11 @@ PathInfo of the previous step), so the QPs meet active and inactive rows. At eve
 vehicle's observation is given to two controllers built from the same tables: the reference
 implementation (tests/reference, the code before the optimisation) and the current one; both
 are timed (time.perf_counter around `step`, interleaved, so load drifts hit both alike) and
-their outputs compared. The reference output drives the loop.
+their outputs compared. The reference output drives the loop. With --baseline DIR (a source
+tree, e.g. `git archive REV | tar -x -C DIR`) the controllers of that tree take the
+reference's place: old against new, interleaved in one run (its modules are imported under
+their own names, `baseline.` + name; an import its code makes only at call time gets the
+current tree's module).
 
 Shares (a separate pass on fresh controllers, instrumented with time.perf_counter wrappers
 around the calls, exclusive time; the wrappers add about 0.3 us per call): barrier
@@ -301,7 +306,32 @@ PACKAGES = {  # implementation -> where the instrumented functions live
             "gqp": "shoal.equilibria.generalised_qp"},
     "ref": {"cbf": "reference.cbf", "cpf": "reference.cpf", "qp": "reference.qp",
             "gqp": "reference.generalised_qp"},
+    "base": {"cbf": "baseline.shoal.control.cbf", "cpf": "baseline.shoal.control.cpf",
+             "qp": "baseline.shoal.control.qp", "gqp": "baseline.shoal.equilibria.generalised_qp"},
 }
+TREE_PACKAGES = ("shoal", "agents", "simworld", "supervisor", "proto")
+BASELINE: dict[str, type] = {}  # controller name -> class of the --baseline tree
+
+
+def load_baseline(tree: Path) -> dict[str, type]:
+    """The controller classes of another source tree: its packages are imported with the tree
+    first on sys.path, then moved aside in sys.modules (as baseline.<name>), and the current
+    tree's modules are put back."""
+    def ours(name: str) -> bool:
+        return name.split(".")[0] in TREE_PACKAGES
+    if not (tree / "agents" / "controllers").is_dir():
+        raise SystemExit(f"--baseline {tree}: not a source tree (no agents/controllers)")
+    saved = {k: sys.modules.pop(k) for k in list(sys.modules) if ours(k)}
+    sys.path.insert(0, str(tree))
+    try:
+        table = importlib.import_module("agents.controllers").CONTROLLERS
+        classes = {name: _cls(spec) for name, spec in table.items()}
+    finally:
+        sys.path.remove(str(tree))
+        for k in [k for k in sys.modules if ours(k)]:
+            sys.modules["baseline." + k] = sys.modules.pop(k)
+        sys.modules.update(saved)
+    return classes
 
 
 class _Clock:
@@ -338,7 +368,8 @@ class _SolverProxy:
 
 
 def shares(case: Case, steps: int, impl: str) -> dict[str, float]:
-    """Share of the step time per category, `impl` "ref" or "new" (fresh controllers)."""
+    """Share of the step time per category, `impl` "ref", "base" or "new" (fresh
+    controllers)."""
     import piqp
 
     clock = _Clock()
@@ -356,7 +387,7 @@ def shares(case: Case, steps: int, impl: str) -> dict[str, float]:
     # replace every module-level reference to a wrapped function (controllers import names)
     for mod in list(sys.modules.values()):
         name = getattr(mod, "__name__", "")
-        if not name.startswith(("shoal.", "agents.", "reference.")):
+        if not name.startswith(("shoal.", "agents.", "reference.", "baseline.")):
             continue
         for attr, val in list(vars(mod).items()):
             for s, fn in originals.items():
@@ -368,7 +399,8 @@ def shares(case: Case, steps: int, impl: str) -> dict[str, float]:
     if reset is not None:
         reset()  # reused solvers are created again, through the proxy
     total = [0.0]
-    ctrl = _cls((CONTROLLERS if impl == "new" else REFERENCE)[case.name])
+    ctrl = BASELINE[case.name] if impl == "base" else _cls(
+        (CONTROLLERS if impl == "new" else REFERENCE)[case.name])
 
     def factory(v: dict, s: dict, key: str) -> Any:
         c = ctrl(v, s, key)
@@ -407,7 +439,13 @@ def main(argv: list[str] | None = None) -> None:
                     help="timed control steps per controller (summed over its vehicles)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "controllers.json"))
     ap.add_argument("--only", nargs="*", default=None, help="controller names to run")
+    ap.add_argument("--baseline", default=None,
+                    help="source tree whose controllers replace the reference (old vs new)")
     args = ap.parse_args(argv)
+    if args.baseline:
+        BASELINE.update(load_baseline(Path(args.baseline).resolve()))
+    old = "base" if args.baseline else "ref"
+    print("reference columns:", f"baseline {args.baseline}" if args.baseline else "tests/reference")
     load = os.getloadavg()
     print(f"load average (1/5/15 min): {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     rows = []
@@ -417,9 +455,10 @@ def main(argv: list[str] | None = None) -> None:
         n_veh = len(case.scenario["vehicles"])
         steps = max(1, -(-args.samples // n_veh))
         timing = Timing()
-        closed_loop(case, steps, [_cls(REFERENCE[case.name]), _cls(CONTROLLERS[case.name])],
-                    timing)
-        share = {impl: shares(case, min(steps, 400), impl) for impl in ("ref", "new")}
+        old_cls = BASELINE[case.name] if args.baseline else _cls(REFERENCE[case.name])
+        closed_loop(case, steps, [old_cls, _cls(CONTROLLERS[case.name])], timing)
+        share = {impl: shares(case, min(steps, 400), x)
+                 for impl, x in (("ref", old), ("new", "new"))}
         row = {"controller": case.name, "case": case.label, "samples": len(timing.new_us),
                "ref_p50_us": _pct(timing.ref_us, 50), "ref_p99_us": _pct(timing.ref_us, 99),
                "new_p50_us": _pct(timing.new_us, 50), "new_p99_us": _pct(timing.new_us, 99),
@@ -434,7 +473,8 @@ def main(argv: list[str] | None = None) -> None:
     print(f"load average at the end: {load_end[0]:.2f} {load_end[1]:.2f} {load_end[2]:.2f}")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"load_start": load, "load_end": load_end, "rows": rows},
+    out.write_text(json.dumps({"load_start": load, "load_end": load_end,
+                               "reference": args.baseline or "tests/reference", "rows": rows},
                               indent=2))
     print(f"written {out}")
 
