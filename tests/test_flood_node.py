@@ -38,13 +38,14 @@ def test_encoded_messages_pass_the_check_before_decode(kind):
 
 def make_node(tmp_path, role: str = "world") -> Node:
     sc = scenario_mod.load(SCENARIOS / "default.toml")
+    tmp_path.mkdir(parents=True, exist_ok=True)
     path = tmp_path / "scenario.toml"
     scenario_mod.dump(sc, path)
     args = argparse.Namespace(run="intake", scenario=str(path), run_dir=str(tmp_path),
                               zenoh_mode="peer", connect=[],
                               listen=[f"tcp/127.0.0.1:{free_port()}"], zenoh_user=None,
                               zenoh_password_file=None)
-    return Node(role, 0, args)
+    return Node(role, 1 if role == "agent" else 0, args)
 
 
 def test_a_full_subscription_drops_and_every_arrival_is_counted_once(tmp_path):
@@ -84,3 +85,56 @@ def test_a_full_subscription_drops_and_every_arrival_is_counted_once(tmp_path):
     assert a["left_at_stop"] + a["malformed_before_decode"] - early == 5
     stats = json.loads((tmp_path / "stats" / "world.json").read_text())
     assert stats["malformed_dropped"]["cmd"] >= early  # early rejects are malformed too
+
+
+def test_valid_looking_flood_messages_are_refused_by_the_receivers_rules(tmp_path):
+    """The flood's valid-looking payloads decode, and each receiver refuses them by its rule
+    (counted as rejected): a stale Clock is not stepped again, a Command for another vehicle
+    does not enter the world's TickRecord, an unknown control action makes no Event, an old
+    priority vector does not replace the newer one."""
+    from agents import process as agent_process
+    from proto import VehicleState
+    from simworld import world as world_process
+
+    world_node = make_node(tmp_path / "w", "world")
+    agent_node = make_node(tmp_path / "a", "agent")
+    try:
+        world = world_process.World(world_node, [])
+        world.tick = 5
+        world_node.payload = b""
+        world.on_cmd(world_node.keys.cmd(1), Command(id=2, tick=5, u=[0.0, 0.0]))
+        assert world.record_keys == [] and world.cmds == {}
+        world.on_cmd(world_node.keys.cmd(1), Command(id=1, tick=5, u=[0.0, 0.0]))
+        assert world.record_keys == [world_node.keys.cmd(1)] and 1 in world.cmds
+        published = []
+        world_node.publish = lambda key, msg: published.append(key)
+        world.on_control(world_node.keys.control, FleetControl(action="flood"))
+        assert published == [] and not world.paused and not world_node.stop.is_set()
+        assert world_node.counters.rejected == {"foreign": {"cmd": 1},
+                                                "unknown_action": {"control": 1}}
+
+        agent = agent_process.Agent(agent_node, 1)
+        states = [VehicleState(id=v, tick=k, t=0.1 * k, pose=[0.0, 0.0, 0.0], vel=[0.0, 0.0])
+                  for k in (7,) for v in (1, 2, 3)]
+        agent.on_clock(agent_node.keys.clock, Clock(tick=7, t=0.7, dt=0.1, states=states))
+        assert agent.state is not None and agent.state.tick == 7
+        agent.state = None  # stepped
+        stale = [VehicleState(id=v, tick=0, t=0.0, pose=[0.0, 0.0, 0.0], vel=[0.0, 0.0])
+                 for v in (1, 2, 3)]
+        agent.on_clock(agent_node.keys.clock, Clock(tick=0, t=0.0, dt=0.1, states=stale))
+        assert agent.state is None  # not taken again
+        agent.on_priorities(agent_node.keys.priorities,
+                            Priorities(t=1.0, priorities={"1": 3, "2": 2, "3": 1}))
+        agent.on_priorities(agent_node.keys.priorities,
+                            Priorities(t=0.0, priorities={"1": 1, "2": 1, "3": 1}))
+        assert agent.priorities == {1: 3, 2: 2, 3: 1}
+        agent.on_path(agent_node.keys.path(2), PathInfo(id=3, t=0.1, gamma=0.0, gamma_dot=0.0,
+                                                        pose=[0.0, 0.0, 0.0], u=[0.0, 0.0]))
+        agent.on_path(agent_node.keys.path(9), PathInfo(id=9, t=0.1, gamma=0.0, gamma_dot=0.0,
+                                                        pose=[0.0, 0.0, 0.0], u=[0.0, 0.0]))
+        assert agent.path_heard == {} and agent.pending == []
+        assert agent_node.counters.rejected == {"stale": {"clock": 1, "priorities": 1},
+                                                "foreign": {"path": 2}}
+    finally:
+        world_node.close()
+        agent_node.close()
