@@ -141,6 +141,7 @@ def trig_quadratic_min(K: np.ndarray, k: np.ndarray, k0: float) -> tuple[float, 
 
 
 _FIXED = (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)
+_FIXED_CS = tuple((math.cos(r), math.sin(r)) for r in _FIXED)
 _ZCOMPANIONS: dict[int, np.ndarray] = {}
 
 
@@ -164,7 +165,7 @@ def _trig_min(k00: float, k01: float, k11: float, g0: float, g1: float, g: float
     # -A/2j + B/2
     coeffs = (complex(0.5 * B, -0.5 * A), complex(0.5 * C, -0.5 * D), 0j,
               complex(0.5 * C, 0.5 * D), complex(0.5 * B, 0.5 * A))
-    scale = max(abs(z) for z in coeffs)
+    scale = max(abs(coeffs[0]), abs(coeffs[1]), abs(coeffs[3]), abs(coeffs[4]))
     cands = list(_FIXED)
     if scale > 1e-300:
         c = [z / scale for z in coeffs]
@@ -189,9 +190,12 @@ def _trig_min(k00: float, k01: float, k11: float, g0: float, g1: float, g: float
         cr, sr = math.cos(r), math.sin(r)
         return 0.5 * (k00 * cr * cr + 2.0 * k01 * cr * sr + k11 * sr * sr) + g0 * cr + g1 * sr + g
 
-    vals = [f(r) for r in cands]
-    r = cands[vals.index(min(vals))]
-    fr = f(r)
+    # the fixed angles' cos and sin are constants (_FIXED_CS): the same f values, fewer calls
+    vals = [0.5 * (k00 * cr * cr + 2.0 * k01 * cr * sr + k11 * sr * sr) + g0 * cr + g1 * sr + g
+            for cr, sr in _FIXED_CS]
+    vals += [f(r) for r in cands[4:]]
+    best = vals.index(min(vals))
+    r, fr = cands[best], vals[best]
     for _ in range(3):  # Newton on f'(rho) = 0 around the global candidate
         s1, c1, s2, c2 = math.sin(r), math.cos(r), math.sin(2 * r), math.cos(2 * r)
         d1 = A * s2 + B * c2 + C * c1 + D * s1
