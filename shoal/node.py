@@ -302,16 +302,26 @@ class Node:
         """Dispatch until the stop flag is set."""
         self.run_until(lambda: False)
 
-    def drain(self, quiet_s: float = 0.0, cap_s: float = math.inf) -> int:
+    def drain(self, quiet_s: float = 0.0, cap_s: float = math.inf,
+              done: Callable[[], bool] | None = None) -> int:
         """Dispatch what is queued and what still arrives, until nothing came for quiet_s
-        (at most cap_s in all); quiet_s = 0: only what is queued. Returns the count."""
+        (at most cap_s in all); quiet_s = 0: only what is queued. Once done() is true only
+        what is queued at that moment is dispatched (a flood never goes quiet). Returns the
+        count."""
         deadline = time.monotonic() + cap_s
         count = 0
-        while (left := deadline - time.monotonic()) > 0:
+        last: int | None = None  # items left to take once done
+        while (left := deadline - time.monotonic()) > 0 and last != 0:
+            if last is None and done is not None and done():
+                last = self.inbox.qsize()
+                continue
             try:
-                item = self.inbox.get(timeout=min(quiet_s, left))
+                item = self.inbox.get(timeout=min(quiet_s, left)) if last is None \
+                    else self.inbox.get_nowait()
             except queue.Empty:
                 break
+            if last is not None:
+                last -= 1
             if item is not None:
                 self._dispatch(item)
                 count += 1

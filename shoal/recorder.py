@@ -68,6 +68,7 @@ class Recorder:
         self.closed = False
         self.sim_ns = 0
         self.count = 0
+        self.final_seen = False  # the world's final Clock is recorded: the run is over
 
     def on_sample(self, key: str, payload: bytes) -> None:
         if not self.closed:
@@ -104,6 +105,7 @@ class Recorder:
             t_ns = int(round(msg.t * 1e9))
             if isinstance(msg, Clock):
                 self.sim_ns = max(self.sim_ns, t_ns)
+                self.final_seen |= msg.final
         else:
             t_ns = self.sim_ns
         cid = self.raw.get(key)
@@ -142,7 +144,9 @@ def main(node: Node) -> int:
     subscribe(node, rec)
     node.announce()
     node.run()
-    node.drain(QUIET_S, DRAIN_CAP_S)  # the backlog, then what still arrives
+    # the backlog, then what still arrives; after the world's final Clock only the backlog
+    # (under a flood nothing goes quiet: the drain would last DRAIN_CAP_S)
+    node.drain(QUIET_S, DRAIN_CAP_S, done=lambda: rec.final_seen)
     if not node.inbox.empty():  # the cap came first: what is still queued is not recorded
         node.wait_timeouts["drain"] += 1
     rec.close()

@@ -138,3 +138,30 @@ def test_valid_looking_flood_messages_are_refused_by_the_receivers_rules(tmp_pat
     finally:
         world_node.close()
         agent_node.close()
+
+
+def test_a_drain_that_is_done_takes_only_what_is_queued(tmp_path):
+    """The recorder's stop under a flood: once the run is over (done) the drain takes the
+    backlog and returns, though messages keep coming (it would wait for quiet until its cap)."""
+    from proto import encode
+
+    node = make_node(tmp_path)
+    try:
+        callbacks = {}
+        node.bus.subscribe = lambda expr, cb: callbacks.setdefault(expr, cb)
+        node.subscribe(node.keys.cmd("*"), Command, lambda key, msg: None)
+        cb = callbacks[node.keys.cmd("*")]
+        payload = encode(Command(id=1, tick=1, u=[0.0, 0.0]))
+        for _ in range(10):
+            cb(node.keys.cmd(1), payload)
+        n = [0]
+
+        def done() -> bool:  # a flood: every check finds one more message arrived
+            cb(node.keys.cmd(1), payload)
+            n[0] += 1
+            return True
+
+        assert node.drain(quiet_s=60.0, cap_s=60.0, done=done) == 11
+        assert n[0] == 1 and node.inbox.qsize() == 0
+    finally:
+        node.close()
