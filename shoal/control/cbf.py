@@ -39,6 +39,7 @@ The result says status "fallback" and which of the two in `QPOutcome.fallback`.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -122,6 +123,8 @@ def stale_vehicle_rows(pose: np.ndarray, axes: np.ndarray,
     over the whole step. (Adding the set's growth as dh/dt makes the row infeasible even far
     away: the grown ellipse's relative growth rate, not its distance, sets that term.)
     """
+    if not neighbours:
+        return []
     t_i = np.array([np.cos(pose[2]), np.sin(pose[2])])
     rows = []
     for jid, (pose_j, axes_j) in neighbours.items():
@@ -262,6 +265,14 @@ def clf_row(e: np.ndarray, pose: np.ndarray, eps: np.ndarray, grad_pd: np.ndarra
     return a, -alpha * V + float(e @ grad_pd) * gamma_dot
 
 
+@functools.lru_cache(maxsize=64)
+def _clf_cbf_cost(q: float, gauged: bool) -> np.ndarray:
+    """P of (4.23): diag(2, 2, 2 q (, 1e-6 for r)), built once per (q, gauge); read only."""
+    P = np.diag([2.0, 2.0, 2.0 * q] + ([1e-6] if gauged else []))
+    P.flags.writeable = False
+    return P
+
+
 def clf_cbf_qp(clf: tuple[np.ndarray, float], rows: list[BarrierRow], q: float,
                u_min: np.ndarray, u_max: np.ndarray) -> QPOutcome:
     """(4.23) with x = [v_f, omega, mu (, r)]; row order: CLF, then `rows` (then the gauge
@@ -279,7 +290,7 @@ def clf_cbf_qp(clf: tuple[np.ndarray, float], rows: list[BarrierRow], q: float,
         if gauged:
             G[i, 3] = r.g
         h_u[i] = r.b
-    P = np.diag([2.0, 2.0, 2.0 * q] + ([1e-6] if gauged else []))
+    P = _clf_cbf_cost(q, gauged)
     lo0, lo1, hi0, hi1 = float(u_min[0]), float(u_min[1]), float(u_max[0]), float(u_max[1])
     if gauged:
         v_bar, w_bar = max(-lo0, hi0), max(-lo1, hi1)
