@@ -105,8 +105,12 @@ def run(out: Path, seconds: float, rate: float | None, mode: str,
         ticks_at_stop: list[int] = []
         puts = [0, 0]  # messages put so far, and by the SIGINT
 
+        by_key_at_stop: dict[str, int] = {}
+
         def put(key: str, payload: bytes) -> None:
             puts[0] += 1
+            if not t_sigint[0]:
+                by_key_at_stop[key] = by_key_at_stop.get(key, 0) + 1
             bus.publish(key, payload)
 
         result = flood(put, pool, seconds + 4 * STOP_GRACE_S, rate, stop=stop_when_due)
@@ -124,9 +128,10 @@ def run(out: Path, seconds: float, rate: float | None, mode: str,
     acc = accounts(out / "stats")
     procs = {f"{p['role']}-{p['id']}" if p["id"] else p["role"]: p for p in s["processes"]}
     subs = subscriptions(keys, bool(sc["priorities"]), path_listeners(sc) > 0)
-    for name, a in acc.items():  # flood messages put on its keys that never reached it: lost
-        # inside Zenoh (a lower bound: honest traffic on the same keys is not subtracted)
-        flood_to_it = sum(n for key, n in result["sent"].items()
+    for name, a in acc.items():  # flood messages put on its keys before the SIGINT that never
+        # reached it: lost inside Zenoh (a lower bound: honest traffic on the same keys and the
+        # flood during the stop, until the process stopped listening, are not subtracted)
+        flood_to_it = sum(n for key, n in by_key_at_stop.items()
                           if any(_matches(e, key) for e in subs[name.split("-")[0]]))
         a["flood_sent_to_it"] = flood_to_it
         a["lost_in_zenoh_at_least"] = max(0, flood_to_it - a["arrived"])
@@ -144,6 +149,7 @@ def run(out: Path, seconds: float, rate: float | None, mode: str,
         "lockstep_timeouts": world.get("lockstep_timeouts"),
         "late_commands": world.get("late_commands"),
         "failsafe_events": world.get("failsafe_events"),
+        "deadline": world.get("deadline"),
         "launcher_exit": proc.returncode, "launcher_stop_s": round(stop_s, 2),
         "stop_grace_s": STOP_GRACE_S, "orphans": orphans, "stderr_tail": stderr[-500:],
         "processes": {name: {"exit_code": p["exit_code"], "stop_s": gone.get(name),

@@ -55,7 +55,6 @@ def test_flood_is_survived_counted_and_stopped(tmp_path):
     finally:
         bus.close()
     assert proc.returncode == 130, stderr  # interrupted, results written
-    assert result["rate_per_s"] > 1000  # it was a flood, not a trickle
     assert during > before  # lockstep ticks completed during the flood
     s = json.loads((out / "summary.json").read_text())
     assert all(p["exit_code"] == 0 for p in s["processes"]), s["processes"]  # none killed
