@@ -39,6 +39,7 @@ The result says status "fallback" and which of the two in `QPOutcome.fallback`.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -46,9 +47,9 @@ import numpy as np
 
 from shoal.control.pf import delta_eps, offset_point
 from shoal.control.qp import solve_qp
-from shoal.geometry.ellipse import Ellipse, pair_barrier
+from shoal.geometry.ellipse import Ellipse, pair_barrier, pair_barrier_terms
 from shoal.geometry.frames import rot
-from shoal.geometry.lanes import SplineCurve, lane_barriers
+from shoal.geometry.lanes import SplineCurve, lane_barrier_terms
 
 ACTIVE_TOL = 1e-6  # a row with a.u + b below this is reported active
 
@@ -102,13 +103,12 @@ def vehicle_rows(own_id: int, pose: np.ndarray, axes: np.ndarray,
     rows = []
     for jid, (pose_j, axes_j) in neighbours.items():
         if own_id < jid:
-            pb = pair_barrier(pose, axes, pose_j, axes_j)
-            dp, dphi = pb.dh_dpi, pb.dh_dphii
+            h, _, gx, gy, dphi, _ = pair_barrier_terms(pose, axes, pose_j, axes_j)
+            dp = np.array([-gx, -gy])  # dh/dp_i
         else:
-            pb = pair_barrier(pose_j, axes_j, pose, axes)
-            dp, dphi = pb.dh_dpj, pb.dh_dphij
-        rows.append(BarrierRow(np.array([dp @ t_i, dphi]), 0.5 * beta * (pb.h - h_margin), pb.h,
-                               jid,
+            h, _, gx, gy, _, dphi = pair_barrier_terms(pose_j, axes_j, pose, axes)
+            dp = np.array([gx, gy])  # dh/dp_j
+        rows.append(BarrierRow(np.array([dp @ t_i, dphi]), 0.5 * beta * (h - h_margin), h, jid,
                                "vehicle"))
     return rows
 
@@ -124,6 +124,8 @@ def stale_vehicle_rows(pose: np.ndarray, axes: np.ndarray,
     over the whole step. (Adding the set's growth as dh/dt makes the row infeasible even far
     away: the grown ellipse's relative growth rate, not its distance, sets that term.)
     """
+    if not neighbours:
+        return []
     t_i = np.array([np.cos(pose[2]), np.sin(pose[2])])
     rows = []
     for jid, (pose_j, axes_j) in neighbours.items():
@@ -144,10 +146,11 @@ def lane_rows(pose: np.ndarray, axes: np.ndarray, lanes: dict[int, SplineCurve],
         return []
     c, s = math.cos(float(pose[2])), math.sin(float(pose[2]))
     rows = []
-    for lid, lb in zip(lanes, lane_barriers(tuple(lanes.values()), pose, axes), strict=True):
-        a = np.array([float(lb.dh_dp[0]) * c + float(lb.dh_dp[1]) * s, lb.dh_dphi])  # (4.21)
-        rows.append(BarrierRow(a, beta * (lb.h - h_margin), lb.h, lid, "lane",
-                               beta * scaled_margin))
+    g = beta * scaled_margin
+    for lid, (h, _, gx, gy, dphi) in zip(lanes, lane_barrier_terms(tuple(lanes.values()), pose,
+                                                                   axes), strict=True):
+        a = np.array([gx * c + gy * s, dphi])  # (4.21)
+        rows.append(BarrierRow(a, beta * (h - h_margin), h, lid, "lane", g))
     return rows
 
 
@@ -263,6 +266,14 @@ def clf_row(e: np.ndarray, pose: np.ndarray, eps: np.ndarray, grad_pd: np.ndarra
     return a, -alpha * V + float(e @ grad_pd) * gamma_dot
 
 
+@functools.lru_cache(maxsize=64)
+def _clf_cbf_cost(q: float, gauged: bool) -> np.ndarray:
+    """P of (4.23): diag(2, 2, 2 q (, 1e-6 for r)), built once per (q, gauge); read only."""
+    P = np.diag([2.0, 2.0, 2.0 * q] + ([1e-6] if gauged else []))
+    P.flags.writeable = False
+    return P
+
+
 def clf_cbf_qp(clf: tuple[np.ndarray, float], rows: list[BarrierRow], q: float,
                u_min: np.ndarray, u_max: np.ndarray) -> QPOutcome:
     """(4.23) with x = [v_f, omega, mu (, r)]; row order: CLF, then `rows` (then the gauge
@@ -280,7 +291,7 @@ def clf_cbf_qp(clf: tuple[np.ndarray, float], rows: list[BarrierRow], q: float,
         if gauged:
             G[i, 3] = r.g
         h_u[i] = r.b
-    P = np.diag([2.0, 2.0, 2.0 * q] + ([1e-6] if gauged else []))
+    P = _clf_cbf_cost(q, gauged)
     lo0, lo1, hi0, hi1 = float(u_min[0]), float(u_min[1]), float(u_max[0]), float(u_max[1])
     if gauged:
         v_bar, w_bar = max(-lo0, hi0), max(-lo1, hi1)

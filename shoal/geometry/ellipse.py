@@ -141,6 +141,7 @@ def trig_quadratic_min(K: np.ndarray, k: np.ndarray, k0: float) -> tuple[float, 
 
 
 _FIXED = (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)
+_FIXED_CS = tuple((math.cos(r), math.sin(r)) for r in _FIXED)
 _ZCOMPANIONS: dict[int, np.ndarray] = {}
 
 
@@ -164,7 +165,7 @@ def _trig_min(k00: float, k01: float, k11: float, g0: float, g1: float, g: float
     # -A/2j + B/2
     coeffs = (complex(0.5 * B, -0.5 * A), complex(0.5 * C, -0.5 * D), 0j,
               complex(0.5 * C, 0.5 * D), complex(0.5 * B, 0.5 * A))
-    scale = max(abs(z) for z in coeffs)
+    scale = max(abs(coeffs[0]), abs(coeffs[1]), abs(coeffs[3]), abs(coeffs[4]))
     cands = list(_FIXED)
     if scale > 1e-300:
         c = [z / scale for z in coeffs]
@@ -189,9 +190,12 @@ def _trig_min(k00: float, k01: float, k11: float, g0: float, g1: float, g: float
         cr, sr = math.cos(r), math.sin(r)
         return 0.5 * (k00 * cr * cr + 2.0 * k01 * cr * sr + k11 * sr * sr) + g0 * cr + g1 * sr + g
 
-    vals = [f(r) for r in cands]
-    r = cands[vals.index(min(vals))]
-    fr = f(r)
+    # the fixed angles' cos and sin are constants (_FIXED_CS): the same f values, fewer calls
+    vals = [0.5 * (k00 * cr * cr + 2.0 * k01 * cr * sr + k11 * sr * sr) + g0 * cr + g1 * sr + g
+            for cr, sr in _FIXED_CS]
+    vals += [f(r) for r in cands[4:]]
+    best = vals.index(min(vals))
+    r, fr = cands[best], vals[best]
     for _ in range(3):  # Newton on f'(rho) = 0 around the global candidate
         s1, c1, s2, c2 = math.sin(r), math.cos(r), math.sin(2 * r), math.cos(2 * r)
         d1 = A * s2 + B * c2 + C * c1 + D * s1
@@ -239,6 +243,15 @@ class PairBarrier:
 def pair_barrier(pose_i: np.ndarray, axes_i: np.ndarray, pose_j: np.ndarray,
                  axes_j: np.ndarray) -> PairBarrier:
     """h_ij = min_rho h_i(E_j(rho)) (4.11), ellipses centred at the poses' [x, y]."""
+    h, rho, gx, gy, dphii, dphij = pair_barrier_terms(pose_i, axes_i, pose_j, axes_j)
+    return PairBarrier(h=h, rho=rho, dh_dpi=np.array([-gx, -gy]), dh_dphii=dphii,
+                       dh_dpj=np.array([gx, gy]), dh_dphij=dphij)
+
+
+def pair_barrier_terms(pose_i: np.ndarray, axes_i: np.ndarray, pose_j: np.ndarray,
+                       axes_j: np.ndarray) -> tuple[float, float, float, float, float, float]:
+    """`pair_barrier` in plain floats: (h, rho*, g_x, g_y, dh/dphi_i, dh/dphi_j) with
+    dh/dp_i = -g, dh/dp_j = g (4.15)-(4.16)."""
     ai, bi = float(axes_i[0]), float(axes_i[1])
     aj, bj = float(axes_j[0]), float(axes_j[1])
     phi_i, phi_j = float(pose_i[2]), float(pose_j[2])
@@ -259,9 +272,7 @@ def pair_barrier(pose_i: np.ndarray, axes_i: np.ndarray, pose_j: np.ndarray,
     dx, dy = cx + cj * lx - sj * ly, cy + sj * lx + cj * ly  # delta_i* = E_j(rho*) - p_i
     gx, gy = h00 * dx + h01 * dy, h01 * dx + h11 * dy  # g = H delta
     ex, ey = -sj * lx - cj * ly, cj * lx - sj * ly  # dE_j/dphi_j = R(phi_j) S local (4.14)
-    return PairBarrier(h=h, rho=rho, dh_dpi=np.array([-gx, -gy]),
-                       dh_dphii=dh_dphi_xy(dx, dy, phi_i, ai, bi),
-                       dh_dpj=np.array([gx, gy]), dh_dphij=ex * gx + ey * gy)  # (4.15)-(4.16)
+    return h, rho, gx, gy, dh_dphi_xy(dx, dy, phi_i, ai, bi), ex * gx + ey * gy
 
 
 def overlap(e1: Ellipse, e2: Ellipse) -> bool:
