@@ -132,7 +132,7 @@ def test_valid_looking_flood_messages_are_refused_by_the_receivers_rules(tmp_pat
                                                         pose=[0.0, 0.0, 0.0], u=[0.0, 0.0]))
         agent.on_path(agent_node.keys.path(9), PathInfo(id=9, t=0.1, gamma=0.0, gamma_dot=0.0,
                                                         pose=[0.0, 0.0, 0.0], u=[0.0, 0.0]))
-        assert agent.path_heard == {} and agent.pending == []
+        assert agent.gates.path_heard == {} and agent.links.pending == []
         assert agent_node.counters.rejected == {"stale": {"clock": 1, "priorities": 1},
                                                 "foreign": {"path": 2}}
     finally:
