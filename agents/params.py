@@ -42,6 +42,11 @@ def from_scenario(path: str, check: str | None = None) -> Any:
     return field(default=None, metadata={"from": path, **({"check": check} if check else {})})
 
 
+def optional(check: str | None = None) -> Any:
+    """A number the controller derives when the key is absent (None)."""
+    return field(default=None, metadata={"optional": True, **({"check": check} if check else {})})
+
+
 def same_as(name: str, check: str | None = None) -> Any:
     """A parameter whose default is another parameter's value."""
     return field(default=None, metadata={"same_as": name, **({"check": check} if check else {})})
@@ -67,8 +72,14 @@ def read_params(spec: type[T], vehicle: dict[str, Any], scenario: dict[str, Any]
             default = values[f.metadata["same_as"]]
         else:
             default = f.default_factory() if f.default is MISSING else f.default  # type: ignore[misc]
-        value = param(p, f.name, default, pk)
+        if f.metadata.get("optional"):
+            value = number(f"{pk}.{f.name}", p[f.name]) if f.name in p else None
+        else:
+            value = param(p, f.name, default, pk)
         check = f.metadata.get("check")
+        if value is None:
+            values[f.name] = value
+            continue
         low = np.min(value) if isinstance(value, np.ndarray) else value
         if check == "positive" and not low > 0:
             raise ScenarioError(f"{pk}.{f.name}", "must be positive")

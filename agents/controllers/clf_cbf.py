@@ -27,16 +27,27 @@ Config keys: docs/safety.md.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from agents.controller import ControlOutput, Neighbour, Observation, QPReport
-from agents.params import controller_params, param
+from agents.params import (
+    controller_params,
+    from_scenario,
+    non_negative,
+    optional,
+    positive,
+    read_params,
+    same_as,
+    spec_field,
+)
 from shoal.control.cbf import clf_cbf_qp, clf_row, lane_rows, stale_vehicle_rows, vehicle_rows
 from shoal.control.pf import offset_point
 from shoal.control.sampled_margin import margins_for_scenario
 from shoal.control.stale import reachable_ellipse
+from shoal.defaults import setting
 from shoal.errors import ScenarioError
 from shoal.geometry.body import vehicle_body
 from shoal.geometry.lanes import lanes_from_scenario
@@ -57,45 +68,51 @@ def dead_reckon(nb: Neighbour, t: float) -> np.ndarray:
                      y - v / w * (np.cos(phi2) - np.cos(phi)), phi2])
 
 
+@dataclass(frozen=True)
+class ClfCbfParams:
+    """Parameters of "clf_cbf" (docs/safety.md, docs/scenarios.md); [ref]: the reference
+    implementation's value."""
+
+    eps: np.ndarray = spec_field([1.5, 0.0])  # offset point, m ([ref] eps_x = 1.5 m)
+    v_d: float = spec_field(6.0)  # m/s along the path ([ref] 6 and 8)
+    # default k_e = v_d: gamma_dot = v_d (1 - tanh(-e . grad p_d)) in [0, 2 v_d], the path
+    # point waits for a vehicle its barriers hold back (docs/safety.md, clf_cbf)
+    k_e: float = same_as("v_d")
+    alpha: float = positive(2.0)  # CLF rate (4.7)
+    beta_vehicle: float = positive(1.0)  # (4.18), [ref] 1
+    beta_lane: float = positive(5.0)  # (4.22), [ref] 5
+    q: float = positive(1.0)  # CLF relaxation weight (4.23)
+    margin: float = non_negative(0.1)  # m added to the body axes
+    h_margin: float = non_negative(0.01)  # vehicle rows (docs/safety.md)
+    v_max: float = from_scenario("world.v_max")
+    v_min: float = from_scenario("world.v_min")
+    omega_max: float = from_scenario("world.omega_max")
+    stale_after: float | None = optional("positive")  # s; default: one PathInfo period
+
+
 class ClfCbfPathFollowing:
     coordinated = False  # traits read by the vehicle loop (agents/controller.py)
     resync = True
 
     def __init__(self, vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> None:
-        p = controller_params(vehicle, scenario)
         pk = f"{key}.params"
         world = scenario["world"]
-        self.eps = param(p, "eps", [1.5, 0.0], pk)  # [ref] eps_x = 1.5 m
-        self.v_d = param(p, "v_d", 6.0, pk)  # m/s along the path ([ref] 6 and 8)
-        # default k_e = v_d: gamma_dot = v_d (1 - tanh(-e . grad p_d)) in [0, 2 v_d], the path
-        # point waits for a vehicle its barriers hold back (docs/safety.md, clf_cbf)
-        self.k_e = param(p, "k_e", self.v_d, pk)
-        self.alpha = param(p, "alpha", 2.0, pk)  # CLF rate (4.7)
-        self.beta_vehicle = param(p, "beta_vehicle", 1.0, pk)  # (4.18), [ref] 1
-        self.beta_lane = param(p, "beta_lane", 5.0, pk)  # (4.22), [ref] 5
-        self.q = param(p, "q", 1.0, pk)  # CLF relaxation weight (4.23)
-        self.margin = param(p, "margin", 0.1, pk)
-        self.h_margin = param(p, "h_margin", 0.01, pk)  # vehicle rows (docs/safety.md)
-        v_max = param(p, "v_max", float(world["v_max"]), pk)
-        v_min = param(p, "v_min", float(world["v_min"]), pk)
-        w_max = param(p, "omega_max", float(world["omega_max"]), pk)
+        p = read_params(ClfCbfParams, vehicle, scenario, key)
+        self.eps, self.v_d, self.k_e, self.alpha = p.eps, p.v_d, p.k_e, p.alpha
+        self.beta_vehicle, self.beta_lane, self.q = p.beta_vehicle, p.beta_lane, p.q
+        self.margin, self.h_margin = p.margin, p.h_margin
+        v_max, v_min, w_max = p.v_max, p.v_min, p.omega_max
         self.u_min, self.u_max = np.array([v_min, -w_max]), np.array([v_max, w_max])
         if self.eps[0] == 0 or self.eps[1] != 0:
             raise ScenarioError(f"{pk}.eps", "sec. 4.2 needs eps = [eps_x != 0, 0]")
-        for name in ("alpha", "beta_vehicle", "beta_lane", "q"):
-            if not getattr(self, name) > 0:
-                raise ScenarioError(f"{pk}.{name}", "must be positive")
-        for name in ("margin", "h_margin"):
-            if getattr(self, name) < 0:
-                raise ScenarioError(f"{pk}.{name}", "must be >= 0")
         if not v_min <= 0 <= v_max:
             raise ScenarioError(f"{pk}.v_min", "the input box must contain v_f = 0")
         dt = 1.0 / float(scenario["run"]["control_rate"])
-        path_rate = float(scenario.get("network", {}).get("path_rate", 1.0))
-        self.stale_after = param(p, "stale_after", max(1.0 / path_rate, dt) + 1e-6, pk)
-        if not self.stale_after > 0:
-            raise ScenarioError(f"{pk}.stale_after", "must be positive")
-        current = float(np.hypot(*world.get("current", [0.0, 0.0])))
+        path_rate = float(setting(scenario, "network.path_rate"))
+        # a neighbour is stale once its next PathInfo is overdue (docs/safety.md)
+        self.stale_after = p.stale_after if p.stale_after is not None \
+            else max(1.0 / path_rate, dt) + 1e-6
+        current = float(np.hypot(*setting(scenario, "world.current")))
         self.bodies, self.speed_limits, self.starts = {}, {}, {}
         for i, v in enumerate(scenario["vehicles"]):
             body = vehicle_body(v, scenario, f"vehicles[{i}]")

@@ -31,12 +31,13 @@ shared by the fleet); world.u_max bounds u.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from agents.controller import ControlOutput, Neighbour, Observation, QPReport
-from agents.params import controller_params, param
+from agents.params import optional, positive, read_params, spec_field
 from shoal.control.cpf import (
     CpfGains,
     CpfSolution,
@@ -48,13 +49,34 @@ from shoal.control.cpf import (
 )
 from shoal.control.cpf_shared import shared_command, shared_rate
 from shoal.control.stale import reach_radius
+from shoal.defaults import setting
 from shoal.errors import ScenarioError
 from shoal.geometry.paths import Path, path_from_table
 from supervisor.priority import desired_priorities
 
 RELEASE_DISTANCE = 2.0  # x D_s: a trapped vehicle's swap ends this far from the other [ours]
 PAIR_RATE = 10.0  # 1/s, beta of the shared pair rows (4.30s)/(4.27s): docs/cpf.md [ours]
-DEFAULT_SAFETY_DISTANCE = 1.0  # m, D_s when the scenario has no [cpf] table (thesis: unstated)
+
+
+@dataclass(frozen=True)
+class CpfParams:
+    """Parameters of "cpf" (docs/cpf.md, docs/scenarios.md); defaults are CpfGains'."""
+
+    v_d: float = spec_field(CpfGains.v_d)
+    p1: float = positive(CpfGains.p1)
+    alpha1: float = positive(CpfGains.alpha1)
+    beta1: float = positive(CpfGains.beta1)
+    p2: float = positive(CpfGains.p2)
+    alpha2: float = positive(CpfGains.alpha2)
+    beta2: float = positive(CpfGains.beta2)
+    theta_max: float = positive(CpfGains.theta_max)
+    active_tol: float = positive(CpfGains.active_tol)
+    reciprocal: bool = spec_field(CpfGains.reciprocal)
+    accel_max: float = positive(CpfGains.accel_max)
+    u_accel_max: float = positive(CpfGains.u_accel_max)
+    stale_after: float | None = optional("positive")  # s; default: one PathInfo period
+    shared: bool = spec_field(True)  # shared pair rows (docs/cpf.md)
+    pair_rate: float = positive(PAIR_RATE)
 
 
 class CooperativePathFollowing:
@@ -62,28 +84,17 @@ class CooperativePathFollowing:
     resync = True
 
     def __init__(self, vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> None:
-        p = controller_params(vehicle, scenario)
-        pk = f"{key}.params"
         if vehicle.get("model") != "integrator":
             raise ScenarioError(f"{key}.model", "controller 'cpf' needs model = 'integrator'")
-        d = CpfGains()
-        d_s = float(scenario.get("cpf", {}).get("safety_distance", DEFAULT_SAFETY_DISTANCE))
+        p = read_params(CpfParams, vehicle, scenario, key)
+        d_s = float(setting(scenario, "cpf.safety_distance"))
         if not d_s > 0:
             raise ScenarioError("cpf.safety_distance", "must be positive")
         self.gains = CpfGains(
-            safety_distance=d_s,
-            v_d=param(p, "v_d", d.v_d, pk),
-            p1=self._positive(p, "p1", d.p1, pk), alpha1=self._positive(p, "alpha1", d.alpha1, pk),
-            beta1=self._positive(p, "beta1", d.beta1, pk), p2=self._positive(p, "p2", d.p2, pk),
-            alpha2=self._positive(p, "alpha2", d.alpha2, pk),
-            beta2=self._positive(p, "beta2", d.beta2, pk),
-            u_max=float(scenario.get("world", {}).get("u_max", d.u_max)),
-            theta_max=self._positive(p, "theta_max", d.theta_max, pk),
-            active_tol=self._positive(p, "active_tol", d.active_tol, pk),
-            reciprocal=param(p, "reciprocal", d.reciprocal, pk),
-            accel_max=self._positive(p, "accel_max", d.accel_max, pk),
-            u_accel_max=self._positive(p, "u_accel_max", d.u_accel_max, pk),
-        )
+            safety_distance=d_s, v_d=p.v_d, p1=p.p1, alpha1=p.alpha1, beta1=p.beta1, p2=p.p2,
+            alpha2=p.alpha2, beta2=p.beta2, u_max=float(setting(scenario, "world.u_max")),
+            theta_max=p.theta_max, active_tol=p.active_tol, reciprocal=p.reciprocal,
+            accel_max=p.accel_max, u_accel_max=p.u_accel_max)
         if "path" not in vehicle:
             raise ScenarioError(f"{key}.path", "required by controller 'cpf'")
         self.id = int(vehicle["id"])
@@ -94,25 +105,19 @@ class CooperativePathFollowing:
         self.path = self.paths[self.id]
         self.desired = desired_priorities(scenario)
         dt = 1.0 / float(scenario["run"]["control_rate"])
-        path_rate = float(scenario.get("network", {}).get("path_rate", 1.0))
-        self.stale_after = self._positive(p, "stale_after", max(1.0 / path_rate, dt) + 1e-6, pk)
+        path_rate = float(setting(scenario, "network.path_rate"))
+        # a neighbour is stale once its next PathInfo is overdue (docs/cpf.md)
+        self.stale_after = p.stale_after if p.stale_after is not None \
+            else max(1.0 / path_rate, dt) + 1e-6
         # integrator: each axis saturates at u_max (p_dot = sat(u)), plus the current
         self.speed_limit = float(np.sqrt(2.0) * self.gains.u_max
-                                 + np.hypot(*scenario.get("world", {}).get("current", [0, 0])))
+                                 + np.hypot(*setting(scenario, "world.current")))
         self.gated = bool(scenario.get("priorities", True))
         self.gamma = float(vehicle.get("gamma0", 0.0))
         self.overtaken: int | None = None  # neighbour this vehicle overtakes while trapped
         self.theta_prev: float | None = None  # last rate and command (rate bounds, 4.30r/4.27r)
         self.u_prev: np.ndarray | None = None
-        self.shared = bool(param(p, "shared", True, pk))
-        self.pair_rate = self._positive(p, "pair_rate", PAIR_RATE, pk)
-
-    @staticmethod
-    def _positive(p: dict[str, Any], name: str, default: float, pk: str) -> float:
-        val = param(p, name, default, pk)
-        if not val > 0:
-            raise ScenarioError(f"{pk}.{name}", "must be positive")
-        return val
+        self.shared, self.pair_rate = p.shared, p.pair_rate
 
     def _estimate(self, n: Neighbour, t: float) -> tuple[NeighbourEstimate | None, float]:
         age = max(t - n.t, 0.0)
