@@ -72,6 +72,8 @@ SECTIONS: dict[str, dict[str, Any]] = {
     },
 }
 
+DEFAULT_CONTROLLER = "pf"  # a vehicle without `controller` in a scenario without [controller] name
+
 
 def setting(scenario: dict[str, Any], path: str) -> Any:
     """The scenario's `section.key`, or its default if the table or key is absent."""

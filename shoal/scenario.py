@@ -16,7 +16,7 @@ from typing import Any
 import tomli_w
 
 from shoal import shipped
-from shoal.defaults import SECTIONS
+from shoal.defaults import DEFAULT_CONTROLLER, SECTIONS
 from shoal.errors import ScenarioError
 
 # `shoal run` without a scenario: the shipped scenarios/default.toml (package data)
@@ -189,7 +189,7 @@ def _check_vehicles(vehicles: list[dict[str, Any]], scenario: dict[str, Any]) ->
                 isinstance(s, (int, float)) and not isinstance(s, bool) for s in start):
             raise ScenarioError(f"{key}.start", "expected [x, y] or [x, y, heading]")
         v["start"] = [float(s) for s in start] + ([0.0] if len(start) == 2 else [])
-        v.setdefault("controller", scenario["controller"].get("name", "pf"))
+        v.setdefault("controller", scenario["controller"].get("name", DEFAULT_CONTROLLER))
         v.setdefault("sysid", vid)
         if not isinstance(v.get("path", {}), dict):
             raise ScenarioError(f"{key}.path", "expected a table")

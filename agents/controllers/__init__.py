@@ -6,6 +6,7 @@ import importlib
 from typing import Any
 
 from agents.controller import Controller
+from shoal.defaults import DEFAULT_CONTROLLER
 from shoal.errors import ScenarioError
 
 # name -> "module:Class"; modules import lazily so a process loads only what it runs.
@@ -26,7 +27,7 @@ MPF_CONTROLLERS = ("nominal", "fosm", "fosm-do")  # chapter 3's, compared by `sh
 
 def make_controller(vehicle: dict[str, Any], scenario: dict[str, Any], key: str) -> Controller:
     """Build vehicle `vehicle`'s controller; `key` names its table in errors."""
-    name = vehicle.get("controller", "pf")
+    name = vehicle.get("controller", DEFAULT_CONTROLLER)
     if not isinstance(name, str) or name not in CONTROLLERS:
         known = ", ".join(sorted(CONTROLLERS))
         raise ScenarioError(f"{key}.controller", f"unknown controller {name!r} (one of {known})")

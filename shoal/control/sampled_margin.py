@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from shoal.control.planner import inflate
+from shoal.defaults import setting
 from shoal.geometry.ellipse import Ellipse, box_corners, fit_to_box
 from shoal.geometry.lanes import SplineCurve, lanes_from_scenario
 from shoal.geometry.paths import Path, path_from_table
@@ -188,19 +189,19 @@ def _box(params: dict[str, Any], world: dict[str, Any]) -> tuple[float, float]:
 def _unmodelled(sc: dict[str, Any]) -> list[str]:
     """Scenario terms the bounds take as 0 (disturbances, noise, lag) or as exact (neighbour
     states, for fleets)."""
-    w, net = sc["world"], sc.get("network", {})
     out = [f"world.{k}" for k in ("gust_sigma", "angular_disturbance", "noise_position",
-                                  "noise_heading", "autopilot_tau") if float(w.get(k, 0.0)) != 0]
-    if any(float(x) != 0 for x in w.get("current", [0.0, 0.0])):
+                                  "noise_heading", "autopilot_tau")
+           if float(setting(sc, f"world.{k}")) != 0]
+    if any(float(x) != 0 for x in setting(sc, "world.current")):
         out.append("world.current")
     if len(sc["vehicles"]) < 2:
         return out
-    if sc["run"].get("mode") == "realtime":
+    if setting(sc, "run.mode") == "realtime":
         out.append("run.mode = realtime (a late command is held into the next period)")
-    if float(net.get("path_rate", 1.0)) < float(sc["run"]["control_rate"]):
+    if float(setting(sc, "network.path_rate")) < float(sc["run"]["control_rate"]):
         out.append("network.path_rate < run.control_rate (neighbour state not exact)")
-    if float(net.get("latency", 0.0)) > 0 or float(net.get("jitter", 0.0)) > 0 or \
-            net.get("loss", {}).get("model", "none") != "none":
+    if float(setting(sc, "network.latency")) > 0 or float(setting(sc, "network.jitter")) > 0 or \
+            setting(sc, "network.loss").get("model", "none") != "none":
         out.append("network latency/jitter/loss (neighbour state not exact)")
     return out
 

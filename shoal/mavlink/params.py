@@ -18,6 +18,7 @@ from typing import Any
 
 from pymavlink import mavutil
 
+from shoal.defaults import DEFAULT_CONTROLLER
 from shoal.mavlink.systems import System
 
 mav = mavutil.mavlink
@@ -29,7 +30,7 @@ GROUP_LEN = 8
 def controller_of(scenario: dict[str, Any], vehicle: dict[str, Any]) -> tuple[str, dict]:
     """(controller name, its parameters) of one vehicle table of the scenario."""
     defaults = dict(scenario.get("controller", {}))
-    name = str(vehicle.get("controller", defaults.pop("name", "pf")))
+    name = str(vehicle.get("controller", defaults.pop("name", DEFAULT_CONTROLLER)))
     defaults.pop("name", None)
     return name, {**defaults, **dict(vehicle.get("params", {}))}
 
