@@ -57,9 +57,12 @@ def add_node_arguments(parser: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(parser)
 
 
-# Streams the lockstep loop depends on use BLOCK congestion control; telemetry (events) uses
-# DROP, so that two processes flooding each other cannot block each other's puts.
-BLOCKING_CLASSES = frozenset({"clock", "cmd", "path", "priorities", "control"})
+# Streams the lockstep loop depends on use BLOCK congestion control, and so does the world's
+# TickRecord (class "world"), the only copy of each tick's Commands the recorder and supervisor
+# get: with DROP, 2 of 752 records were lost at load 9 (11 at load 97) with no fault at all.
+# Telemetry (events) uses DROP, so that two processes flooding each other cannot block each
+# other's puts.
+BLOCKING_CLASSES = frozenset({"clock", "cmd", "path", "priorities", "control", "world"})
 
 # Messages of one subscription that may wait in the inbox. Lower bound: the honest burst of one
 # subscription, at most one message per vehicle and tick (path/*: N, 2N a tick late), far below
