@@ -34,6 +34,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "benchmarks" / "results"
+LATE_PARTS = 6  # the run's late commands counted per sixth (10 min of a 1 h soak)
 STARTUP_SLACK_S = 180.0  # wall s a run may take beyond its sim duration before it is stopped
 
 
@@ -200,6 +201,34 @@ def series_bytes_per_tick(scenario: str, ticks: int = 3000) -> dict[str, float]:
             "world": round(retained(world_row))}
 
 
+def late_by_part(mcap: Path, dt: float, ticks: int, parts: int) -> dict[str, list[int]]:
+    """Per vehicle, the ticks 0..ticks-1 whose Command is not in that tick's TickRecord,
+    counted per 1/parts of the run: where in the run the late commands were. A record k holds
+    Clock k and the Commands the world received until it applied tick k's, so a Command for k
+    in a later record came late, and a tick no Command answered (an agent that skipped it for
+    a newer Clock) is late too: the world's late count as the recording shows it."""
+    from mcap.reader import make_reader
+
+    from proto import Command, DecodeError, decode
+
+    on_time: dict[int, np.ndarray] = {}
+    with open(mcap, "rb") as fh:
+        for _schema, channel, message in make_reader(fh).iter_messages():
+            if channel.message_encoding != "msgpack" or not channel.topic.endswith("/cmd"):
+                continue
+            try:
+                cmd = decode(message.data, Command)
+            except DecodeError:
+                continue
+            ok = on_time.setdefault(cmd.id, np.zeros(ticks, bool))
+            if cmd.tick < ticks and round(message.log_time * 1e-9 / dt) == cmd.tick:
+                ok[cmd.tick] = True
+    edges = np.linspace(0, ticks, parts + 1).round().astype(int)
+    return {str(vid): [int((~ok[a:b]).sum()) for a, b in zip(edges[:-1], edges[1:],
+                                                              strict=True)]
+            for vid, ok in sorted(on_time.items())}
+
+
 # --- one soak run --------------------------------------------------------------------------
 
 @dataclass
@@ -258,6 +287,16 @@ class Soak:
                 self.proc.kill()
                 self.proc.wait()
 
+    def late_parts(self, sim_s: float) -> dict[str, Any] | None:
+        """late_by_part over LATE_PARTS parts of the run (None without a readable MCAP)."""
+        rate = _control_rate(self.out)
+        try:
+            counts = late_by_part(self.out / "run.mcap", 1.0 / rate, round(sim_s * rate),
+                                  LATE_PARTS)
+        except Exception as exc:  # an unfinished recording: the summary's totals still hold
+            return {"error": f"{type(exc).__name__}: {exc}"}
+        return {"parts": LATE_PARTS, "part_s": round(sim_s / LATE_PARTS, 1), "late": counts}
+
     def run_phase(self) -> list[tuple[float, dict[str, dict[str, float]], int | None]]:
         """The samples up to the last one with the world alive: after it the launcher builds
         the summary, which is no growth of the run."""
@@ -311,6 +350,7 @@ class Soak:
                        command_age_max_ms=d["command_age_max_ms"],
                        world_overruns=d["world_overruns"],
                        mcap_bytes_per_sim_s=round(size / sim) if size and sim else None,
+                       late_by_part=self.late_parts(sim),
                        exit_codes={f"{p['role']}" + (f"-{p['id']}" if p["id"] else ""):
                                    p["exit_code"] for p in summary["processes"]})
         else:
@@ -400,6 +440,11 @@ def table(reports: list[dict[str, Any]]) -> str:
             r["scenario"], r["completed"], r["wall_s"], r.get("sim_time_s"),
             r.get("late_commands"), r.get("command_age_p99_ms"), r.get("world_overruns"), mb,
             r.get("mcap_growth_mb_per_h"), r.get("mcap_bytes_per_sim_s")]))
+    for r in reports:
+        parts = r.get("late_by_part") or {}
+        if "late" in parts:
+            lines.append(f"{r['scenario']}: late commands per {parts['part_s']} s of the run: "
+                         + "; ".join(f"vehicle {v}: {c}" for v, c in parts["late"].items()))
     return "\n".join(lines)
 
 
