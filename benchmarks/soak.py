@@ -11,7 +11,8 @@ scenarios run at the same time unless --sequential. Per process (the launcher an
 found through /proc): RSS at the first sample after warm-up, at the end and its maximum, and the
 growth, the least-squares slope of RSS over wall time after warm-up in MB/h (docs/performance.md
 "Soak"). Per run: late commands and command age p99 per vehicle (summary.json `deadline`), the
-MCAP's size, its slope in MB/h and its bytes per sim second, and whether the run completed.
+MCAP's size, its slope in MB/h and its bytes per sim second, whether the run completed, and
+`stalled_s`: how long the world was alive with the recording no longer growing (a hung fleet).
 `uptime` and `vmstat 5 3` are recorded at the start, the middle and the end: the machine is
 shared, and late commands measured under load are an upper bound.
 """
@@ -301,7 +302,23 @@ class Soak:
         """The samples up to the last one with the world alive: after it the launcher builds
         the summary, which is no growth of the run."""
         with_world = [i for i, (_, rss, _) in enumerate(self.samples) if "world" in rss]
-        return self.samples[:with_world[-1] + 1] if with_world else self.samples
+        run = self.samples[:with_world[-1] + 1] if with_world else self.samples
+        last = self.last_growth(run)
+        return run if last is None else run[:last + 1]
+
+    @staticmethod
+    def last_growth(run: list[tuple[float, Any, int | None]]) -> int | None:
+        """Index of the last sample at which the recording had grown: a fleet whose world is
+        alive but whose recording stands still is not running (a stall), and memory that
+        stands still then is no sign of a bounded heap."""
+        grew = [i for i in range(1, len(run)) if run[i][2] and run[i][2] != run[i - 1][2]]
+        return grew[-1] if grew else None
+
+    def stall_s(self) -> float:
+        """Wall s from the recording's last growth to the world's last sample (0: none)."""
+        with_world = [x for x in self.samples if "world" in x[1]]
+        last = self.last_growth(with_world)
+        return 0.0 if last is None else round(with_world[-1][0] - with_world[last][0], 1)
 
     def report(self, warmup_s: float) -> dict[str, Any]:
         run = self.run_phase()
@@ -334,7 +351,7 @@ class Soak:
             "scenario": self.scenario, "duration_s": self.duration,
             "exit_code": None if self.proc is None else self.proc.returncode,
             "stopped_by_benchmark": self.stopped, "wall_s": round(wall, 1),
-            "processes": procs, "mcap_bytes": size,
+            "processes": procs, "mcap_bytes": size, "stalled_s": self.stall_s(),
             "mcap_growth_mb_per_h": None if mcap_slope is None else round(mcap_slope, 2)}
         if self.proc is None:  # rebuilt from a samples file: no summary
             return out
@@ -430,14 +447,14 @@ def table(reports: list[dict[str, Any]]) -> str:
             lines.append(" | ".join(str(v) for v in [r["scenario"], name,
                                                      *(p.get(c) for c in cols)]))
     lines.append("")
-    cols = ["scenario", "completed", "wall_s", "sim_time_s", "late_commands",
+    cols = ["scenario", "completed", "wall_s", "stalled_s", "sim_time_s", "late_commands",
             "command_age_p99_ms", "world_overruns", "mcap_MB", "mcap_MB_per_h",
             "mcap_B_per_sim_s"]
     lines.append(" | ".join(cols))
     for r in reports:
         mb = None if r.get("mcap_bytes") is None else round(r["mcap_bytes"] / 1e6, 1)
         lines.append(" | ".join(str(v) for v in [
-            r["scenario"], r["completed"], r["wall_s"], r.get("sim_time_s"),
+            r["scenario"], r["completed"], r["wall_s"], r.get("stalled_s"), r.get("sim_time_s"),
             r.get("late_commands"), r.get("command_age_p99_ms"), r.get("world_overruns"), mb,
             r.get("mcap_growth_mb_per_h"), r.get("mcap_bytes_per_sim_s")]))
     for r in reports:
