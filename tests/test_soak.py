@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from fleet import ROOT, SCENARIOS, FleetRun, reap, start_fleet
 
-from shoal.recording import load_recording
+from shoal.results.recording import load_recording
 
 sys.path.insert(0, str(ROOT))  # benchmarks/ is not an installed package
 from benchmarks.soak import growth_per_hour, rss_summary, sample_fleet  # noqa: E402
