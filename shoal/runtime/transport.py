@@ -74,6 +74,13 @@ def zenoh_config(opts: ZenohOptions) -> zenoh.Config:
         # a hung subscriber stalls a BLOCK publisher for this long (us), then its link closes;
         # the default 5 s would stall the whole lockstep fleet behind one frozen process
         "transport/link/tx/queue/congestion_control/block/wait_before_close": 200000,
+        # shared memory between processes of one host, set here rather than inherited: puts of
+        # 3 KB or more (large TickRecords) go through a 16 MiB /dev/shm pool, a one-time 17 MiB
+        # of shared and 9 MiB of private memory in the world, recorder and supervisor
+        # (docs/performance.md, Soak)
+        "transport/shared_memory/enabled": True,
+        "transport/shared_memory/transport_optimization/pool_size": 16 * 1024 * 1024,
+        "transport/shared_memory/transport_optimization/message_size_threshold": 3072,
     }
     if opts.user is not None and opts.password is not None:
         settings["transport/auth/usrpwd/user"] = opts.user
