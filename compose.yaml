@@ -22,10 +22,10 @@
 # the access control in deploy/zenohd.json5 (each vehicle puts only on its own keys and declares
 # only its own liveliness token, only the world puts the clock, only the supervisor priorities).
 # The router alone reads the dictionary (secret shoal_credentials, ./secrets/credentials: one
-# `user:password` line for each of world, supervisor, recorder, launcher, bridge, agent-1..3);
-# each service gets only its own password (secret <user>, ./secrets/<user>.password); the two
-# bridges (MAVLink and Foxglove) are the one user `bridge`, as under `shoal run`. E.g.
-#   for u in world supervisor recorder launcher bridge agent-1 agent-2 agent-3; do
+# `user:password` line for each of world, supervisor, recorder, launcher, bridge, foxglove,
+# agent-1..3); each service gets only its own password (secret <user>,
+# ./secrets/<user>.password), as under `shoal run`. E.g.
+#   for u in world supervisor recorder launcher bridge foxglove agent-1 agent-2 agent-3; do
 #     p=$(openssl rand -base64 18); echo "$u:$p" >> secrets/credentials
 #     echo "$p" > secrets/$u.password; done; chmod 600 secrets/*
 # Never commit them (secrets/ is in .gitignore). compose's summary.json lacks what only the
@@ -92,8 +92,8 @@ services:
     command: [shoal, bridge, foxglove, --port, "8765", --host, 0.0.0.0,
               --run, compose, --scenario, /scenarios/default.toml, --run-dir, /runs/compose,
               --zenoh-mode, client, --connect, "tcp/zenoh:7447",
-              --zenoh-user, bridge, --zenoh-password-file, /run/secrets/bridge]
-    secrets: [bridge]
+              --zenoh-user, foxglove, --zenoh-password-file, /run/secrets/foxglove]
+    secrets: [foxglove]
 
   vehicle-1:
     <<: *shoal
@@ -141,6 +141,8 @@ secrets:  # not in the repository (secrets/ is in .gitignore)
     file: ./secrets/recorder.password
   bridge:
     file: ./secrets/bridge.password
+  foxglove:
+    file: ./secrets/foxglove.password
   agent-1:
     file: ./secrets/agent-1.password
   agent-2:

@@ -7,7 +7,14 @@ from pathlib import Path
 
 import pytest
 
-from shoal.fleet.security import CredentialsError, acl_config, fleet_users, prepare, put_keys
+from shoal.fleet.security import (
+    CredentialsError,
+    acl_config,
+    fleet_users,
+    prepare,
+    put_keys,
+    token_keys,
+)
 from shoal.runtime.transport import password_for
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -18,6 +25,9 @@ def test_each_user_may_put_only_on_its_own_keys():
                                         "shoal/r/events"]
     assert "shoal/r/clock" in put_keys("world", "r")
     assert put_keys("supervisor", "r") == ["shoal/r/supervisor/priorities", "shoal/r/events"]
+    # each bridge its own user and token: the MAVLink bridge cannot pose as the Foxglove one
+    assert token_keys("bridge", "r") == ["shoal/r/alive/bridge/mavlink"]
+    assert token_keys("foxglove", "r") == ["shoal/r/alive/bridge/foxglove"]
     acl = acl_config("r", fleet_users([1, 2], bridge=False))
     assert acl["default_permission"] == "deny"
     ingress_put = [r for r in acl["rules"] if r["flows"] == ["ingress"]]

@@ -82,13 +82,17 @@ def test_no_one_declares_another_vehicles_liveliness(tmp_path):
         agent1.token(f"{alive}/agent/9")  # a vehicle that is not there
         agent1.token(f"{alive}/world/0")  # a second world
         bridge = _session(info, out, "bridge")
-        bridge.token(f"{alive}/bridge/foxglove")  # a bridge's key (none runs here): allowed
+        bridge.token(f"{alive}/agent/8")  # the MAVLink bridge speaking for a vehicle
+        foxglove = _session(info, out, "foxglove")
+        foxglove.token(f"{alive}/bridge/foxglove")  # its own key (no Foxglove bridge runs): allowed
         wait_for(lambda: (f"{alive}/bridge/foxglove", True) in events, "the allowed token")
         # the control token went through the same router after the refused ones were declared
         assert (f"{alive}/agent/9", True) not in events
+        assert (f"{alive}/agent/8", True) not in events
         assert [e for e in events if e[0] == f"{alive}/world/0"] == [(f"{alive}/world/0", True)]
         agent1.close()
         bridge.close()
+        foxglove.close()
         stderr = stop_fleet(watch, info["run_id"], proc)
     finally:
         if proc.poll() is None:

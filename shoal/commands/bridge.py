@@ -181,7 +181,7 @@ def run_foxglove(args: argparse.Namespace) -> int:
             raise ShoalError("--run needs --scenario")
         run_id, scenario_file, opts = args.run, args.scenario, options_from_args(args)
     elif args.run_dir is not None:
-        found = attach(args.run_dir, "bridge")
+        found = attach(args.run_dir, "foxglove")
         run_id, scenario_file, opts = found.run_id, found.scenario, found.options
     else:
         raise ShoalError("give --run-dir RUN_DIR of a running fleet (or --run and --scenario)")

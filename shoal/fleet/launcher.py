@@ -363,9 +363,9 @@ class Launcher:
         if self.opts.foxglove is not None:
             from shoal.commands.bridge import foxglove_argv
 
-            # the bridges' user: control and events, tokens alive/bridge/* (shoal/fleet/security.py)
+            # its own user: control and events, token alive/bridge/foxglove (fleet/security.py)
             self.child("foxglove", 0, [*foxglove_argv(self.opts.foxglove), *common, *rest],
-                       user="bridge", home="router")
+                       home="router")
         self.watch_opts = ZenohOptions(
             mode="client" if self.opts.router else "peer",
             connect=[f"tcp/127.0.0.1:{port}", *self.opts.connect],

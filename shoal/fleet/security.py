@@ -8,12 +8,12 @@ here from the scenario, decides which user may put on which key (default deny):
                  events
     agent-<id>   vehicle/<id>/cmd (with its diagnostics), vehicle/<id>/path, events
     supervisor   supervisor/priorities, events
-    bridge, launcher   control, events
+    bridge, foxglove, launcher   control, events
     recorder     events
 
 Everyone may subscribe and query under shoal/<run>/**; each user may declare only its own
 liveliness token (world alive/world/0, agent-<id> alive/agent/<id>, supervisor, recorder, bridge
-alive/bridge/mavlink or foxglove): agent 1 cannot make the fleet believe vehicle 2 is alive.
+alive/bridge/mavlink, foxglove alive/bridge/foxglove): agent 1 cannot make the fleet believe vehicle 2 is alive.
 The router forwards (egress) every put and token.
 
 Two routers (`shoal run --routers 2`, docs/deployment.md): each has its own dictionary and
@@ -46,7 +46,7 @@ class CredentialsError(ShoalError):
 
 def fleet_users(vehicle_ids: list[int], bridge: bool) -> list[str]:
     users = ["world", "supervisor", "recorder", "launcher"] + [f"agent-{v}" for v in vehicle_ids]
-    return users + (["bridge"] if bridge else [])
+    return users + (["bridge", "foxglove"] if bridge else [])  # the MAVLink and Foxglove bridges
 
 
 def put_keys(user: str, run: str) -> list[str]:
@@ -55,6 +55,7 @@ def put_keys(user: str, run: str) -> list[str]:
         "world": ["clock", "world/record", "world/progress"],
         "supervisor": ["supervisor/priorities"],
         "bridge": ["control"],
+        "foxglove": ["control"],
         "launcher": ["control"],
         "recorder": [],
     }.get(user)
@@ -68,7 +69,7 @@ def token_keys(user: str, run: str) -> list[str]:
     """The liveliness tokens `user` may declare: its own (no one speaks for another)."""
     root = f"shoal/{run}/alive"
     own = {"world": ["world/0"], "supervisor": ["supervisor/0"], "recorder": ["recorder/0"],
-           "bridge": ["bridge/mavlink", "bridge/foxglove"], "launcher": []}.get(user)
+           "bridge": ["bridge/mavlink"], "foxglove": ["bridge/foxglove"], "launcher": []}.get(user)
     if own is None:
         own = [f"agent/{user.removeprefix('agent-')}"]
     return [f"{root}/{k}" for k in own]
