@@ -13,8 +13,8 @@ here from the scenario, decides which user may put on which key (default deny):
 
 Everyone may subscribe and query under shoal/<run>/**; each user may declare only its own
 liveliness token (world alive/world/0, agent-<id> alive/agent/<id>, supervisor, recorder, bridge
-alive/bridge/mavlink, foxglove alive/bridge/foxglove): agent 1 cannot make the fleet believe vehicle 2 is alive.
-The router forwards (egress) every put and token.
+alive/bridge/mavlink, foxglove alive/bridge/foxglove): agent 1 cannot make the fleet believe
+vehicle 2 is alive. The router forwards (egress) every put and token.
 
 Two routers (`shoal run --routers 2`, docs/deployment.md): each has its own dictionary and
 access control for its own clients; router-2 authenticates at the router as user `router-2`,
