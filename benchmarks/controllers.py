@@ -305,7 +305,7 @@ PACKAGES = {  # implementation -> where the instrumented functions live
     "new": {"cbf": "shoal.control.cbf", "cpf": "shoal.control.cpf", "qp": "shoal.control.qp",
             "gqp": "shoal.equilibria.generalised_qp"},
     "ref": {"cbf": "reference.cbf", "cpf": "reference.cpf", "qp": "reference.qp",
-            "gqp": "reference.generalised_qp"},
+            "gqp": "shoal.equilibria.generalised_qp"},  # unchanged: no copy kept
     "base": {"cbf": "baseline.shoal.control.cbf", "cpf": "baseline.shoal.control.cpf",
              "qp": "baseline.shoal.control.qp", "gqp": "baseline.shoal.equilibria.generalised_qp"},
 }

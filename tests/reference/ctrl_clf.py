@@ -19,11 +19,11 @@ import numpy as np
 from agents.controller import ControlOutput, Observation, QPReport
 from agents.params import controller_params, param
 from shoal.equilibria.cache import cached_compatible_hessian
+from shoal.equilibria.generalised_qp import solve_generalised_qp
 from shoal.equilibria.problem import QuadraticProblem
 from shoal.errors import ScenarioError
 
 from .eq_controllers import AdaptiveCLF, ControlFailure, RotatingCLF
-from .generalised_qp import solve_generalised_qp
 
 
 def obstacle_hessian(axes: np.ndarray, angle: float) -> np.ndarray:

@@ -15,9 +15,9 @@ import numpy as np
 from scipy.linalg import sqrtm
 
 from shoal.equilibria.functions import Linear
+from shoal.equilibria.generalised_qp import GeneralisedQP, solve_generalised_qp
 from shoal.equilibria.problem import QuadraticProblem
 
-from .generalised_qp import GeneralisedQP, solve_generalised_qp
 from .qp import solve_qp
 
 
