@@ -57,12 +57,13 @@ def add_node_arguments(parser: argparse.ArgumentParser) -> None:
     add_zenoh_arguments(parser)
 
 
-# Streams the lockstep loop depends on use BLOCK congestion control, and so does the world's
-# TickRecord (class "world"), the only copy of each tick's Commands the recorder and supervisor
-# get: with DROP, 2 of 752 records were lost at load 9 (11 at load 97) with no fault at all.
-# Telemetry (events) uses DROP, so that two processes flooding each other cannot block each
-# other's puts.
-BLOCKING_CLASSES = frozenset({"clock", "cmd", "path", "priorities", "control", "world"})
+# Streams the lockstep loop depends on use BLOCK congestion control; telemetry (events) uses
+# DROP, so that two processes flooding each other cannot block each other's puts. The world's
+# TickRecord and progress (class "world") stay DROP although records can be lost under load
+# (2 of 752 at load 9, seen as missing ticks in the recording): with BLOCK, a live Foxglove
+# bridge attached after another one was SIGKILLed missed the paused Clocks in 1 of 4 runs
+# (tests/test_foxglove_live.py), against 0 of 6 with DROP.
+BLOCKING_CLASSES = frozenset({"clock", "cmd", "path", "priorities", "control"})
 
 # Messages of one subscription that may wait in the inbox. Lower bound: the honest burst of one
 # subscription, at most one message per vehicle and tick (path/*: N, 2N a tick late), far below
