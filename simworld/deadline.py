@@ -23,6 +23,8 @@ class DeadlineStats:
         self.late = np.zeros(n, int)
         self.applied_tick = np.full(n, -1)  # tick answered by the command held per vehicle
         self.overruns = 0  # realtime ticks the world itself started late (behind the wall)
+        self.late_arrivals = 0  # Commands that came for another tick or after the deadline
+        self.lockstep_timeouts = 0  # lockstep waits for the tick's Commands that timed out
 
     def answered(self, k: int, i: int, response_s: float) -> None:
         """Vehicle index i's command for tick k arrived response_s after state k went out."""

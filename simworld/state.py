@@ -69,3 +69,20 @@ class TrueState:
             self.x = self.model.step(self.x, u_sat, d_v, d_omega, h)
             out.append((t + (s + 1) * h, self.x[:self.n, :3].copy()))
         return out
+
+
+class MinSeparation:
+    """The smallest true distance between any two vehicle positions seen so far (summary
+    `min_separation_m`; the exact ellipse check is SafetyMonitor's)."""
+
+    def __init__(self, n: int) -> None:
+        self.i, self.j = np.triu_indices(n, 1)
+        self.min = np.inf
+
+    def update(self, positions: np.ndarray) -> None:
+        if len(self.i):
+            diff = positions[self.i] - positions[self.j]
+            self.min = min(self.min, float(np.sqrt((diff * diff).sum(axis=1).min())))
+
+    def value(self) -> float | None:
+        return self.min if np.isfinite(self.min) else None

@@ -54,7 +54,7 @@ from shoal.runtime.node import Node, SeriesLog
 from simworld.deadline import DeadlineStats
 from simworld.failsafe import Failsafe
 from simworld.perception import detect_from_scenario, obstacle_poses, obstacles_from_scenario
-from simworld.state import TrueState
+from simworld.state import MinSeparation, TrueState
 
 STARTUP_TIMEOUT_S = 60.0
 PAUSED_CLOCK_S = 0.5  # wall period of the paused=True Clock while the fleet is paused
@@ -74,7 +74,6 @@ class World:
         self.substeps = int(round(self.run["physics_rate"] / self.run["control_rate"]))
         self.ticks = int(round(self.run["duration"] * self.run["control_rate"]))
         self.failsafe = Failsafe(self.ids, w["failsafe_hold_s"])
-        self.late_commands = 0
         self.obstacles = obstacles_from_scenario(sc)
         self.sensor_range = float(sc["safety"]["sensor_range"])
         self.monitor = None
@@ -82,8 +81,7 @@ class World:
             from simworld.safety import SafetyMonitor
 
             self.monitor = SafetyMonitor(sc)
-        self.min_sep = np.inf
-        self._pair_i, self._pair_j = np.triu_indices(self.n, 1)
+        self.separation = MinSeparation(self.n)  # closest true distance of any two vehicles
         self.wait_for = wait_for
         self.alive: set[str] = set()
         self.tick = -1
@@ -93,7 +91,6 @@ class World:
         self.deadline = DeadlineStats(self.ids, self.ticks, self.dt)
         self.paused = False
         self.log = SeriesLog()
-        self.timeouts = 0
         self.clock_t = 0.0  # sim time of the last Clock put
         # the tick's TickRecord: its Clock and every Command received since the last record
         self.record_keys: list[str] = []
@@ -115,7 +112,7 @@ class World:
         self.failsafe.answered(msg.id)
         arrived = self.node.received_at  # on the Zenoh thread, not when handled here
         if msg.tick != self.tick or arrived > self.tick_deadline:
-            self.late_commands += 1
+            self.deadline.late_arrivals += 1
             return
         self.cmds[msg.id] = msg
         self.deadline.answered(msg.tick, i, arrived - self.tick_wall)
@@ -229,10 +226,7 @@ class World:
         self.to_check.clear()
 
     def check_safety(self, t: float, poses: np.ndarray) -> None:
-        if self.n > 1:
-            p = poses[:, :2]
-            diff = p[self._pair_i] - p[self._pair_j]
-            self.min_sep = min(self.min_sep, float(np.sqrt((diff * diff).sum(axis=1).min())))
+        self.separation.update(poses[:, :2])
         if self.monitor is not None:
             self.monitor.check(t, poses, obstacle_poses(self.obstacles, t))
 
@@ -269,7 +263,7 @@ class World:
                 run_until(lambda: False, max(0.0, self.tick_deadline - time.monotonic()))
                 self.node.drain()
             elif not run_until(self._all_in, timeout) and not stop.is_set():
-                self.timeouts += 1
+                self.deadline.lockstep_timeouts += 1
                 self.node.wait_timeouts["commands"] += 1
                 self.failsafe.unresponsive |= self._live_agents() - set(self.cmds)
             self.close_record(k, t)
@@ -302,13 +296,12 @@ class World:
         extra = {
             "vehicle_ids": self.ids, "target_ids": self.state.target_ids,
             "sim_time_s": float(series["t"][-1]) if len(series.get("t", [])) else 0.0,
-            "min_separation_m": None if self.n < 2 or not np.isfinite(self.min_sep)
-            else self.min_sep,
+            "min_separation_m": self.separation.value(),
             "failsafe_events": self.failsafe.events,
             "failsafe_ticks": dict(zip(map(str, self.ids), self.failsafe.ticks.tolist(),
                                        strict=True)),
-            "late_commands": self.late_commands,
-            "lockstep_timeouts": self.timeouts,
+            "late_commands": self.deadline.late_arrivals,
+            "lockstep_timeouts": self.deadline.lockstep_timeouts,
             "deadline": self.deadline.summary(),
             "rejoins": self.failsafe.rejoins,
             "loop_wall_s": getattr(self, "loop_wall_s", 0.0),
