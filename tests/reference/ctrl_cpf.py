@@ -40,6 +40,7 @@ from agents.params import controller_params, param
 from shoal.control.stale import reach_radius
 from shoal.errors import ScenarioError
 from shoal.geometry.paths import Path, path_from_table
+from supervisor.priority import desired_priorities  # not part of the speed-ups
 
 from .cpf import (
     CpfGains,
@@ -55,20 +56,6 @@ from .cpf_shared import shared_command, shared_rate
 RELEASE_DISTANCE = 2.0  # x D_s: a trapped vehicle's swap ends this far from the other [ours]
 PAIR_RATE = 10.0  # 1/s, beta of the shared pair rows (4.30s)/(4.27s): docs/cpf.md [ours]
 DEFAULT_SAFETY_DISTANCE = 1.0  # m, D_s when the scenario has no [cpf] table (thesis: unstated)
-
-
-def desired_priorities(scenario: dict[str, Any]) -> dict[int, int]:
-    """Vehicle id -> desired priority (key `priority`, default the id); must be distinct."""
-    out: dict[int, int] = {}
-    for i, v in enumerate(scenario["vehicles"]):
-        prio = v.get("priority", v["id"])
-        if isinstance(prio, bool) or not isinstance(prio, int):
-            raise ScenarioError(f"vehicles[{i}].priority", f"expected an integer, got {prio!r}")
-        if prio in out.values():
-            raise ScenarioError(f"vehicles[{i}].priority",
-                                f"priority {prio} is used twice (priorities must be distinct)")
-        out[v["id"]] = prio
-    return out
 
 
 class CooperativePathFollowing:
