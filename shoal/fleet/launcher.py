@@ -49,6 +49,7 @@ from shoal.fleet.router_link import LinkRelay
 from shoal.mavlink.geo import origin_of, parse_origin
 from shoal.net import links_from_scenario
 from shoal.results.summary import RunData, write_summary
+from shoal.runtime.inbox import take
 from shoal.runtime.node import INCARNATION_ENV
 from shoal.runtime.transport import ZenohBus, ZenohOptions, free_port
 
@@ -397,7 +398,7 @@ class Launcher:
         """Handle what the watcher's callbacks handed over, waiting at most `timeout` s for
         the first item."""
         try:
-            item = self.inbox.get(timeout=timeout)
+            item = take(self.inbox, timeout)
         except queue.Empty:
             return
         while True:

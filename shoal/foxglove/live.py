@@ -44,6 +44,7 @@ from proto import (
 )
 from shoal.foxglove.channels import SCHEMAS, FoxgloveConverter, encode_json, topics_of
 from shoal.mavlink.geo import Origin
+from shoal.runtime.inbox import take
 from shoal.runtime.transport import Bus
 
 PAUSED = "paused"  # the parameter
@@ -136,7 +137,7 @@ class LiveFoxglove:
         returns the items handled. A bridge that fell behind shows the newest MAX_BEHIND
         ticks and skips (counts) the older ones: a viewer wants the fleet as it is now."""
         try:
-            first = self.inbox.get(timeout=timeout) if timeout > 0 else self.inbox.get_nowait()
+            first = take(self.inbox, timeout)
         except queue.Empty:
             return 0
         items = [first]
