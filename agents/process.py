@@ -37,7 +37,7 @@ from proto import (
 from proto.keys import vehicle_id_of
 from shoal.control.resync import closest_gamma, consensus_gamma
 from shoal.net import links_from_scenario
-from shoal.runtime.node import Node, SeriesLog
+from shoal.runtime.node import Node
 from supervisor.priority import desired_priorities
 
 SAFE_STOP = np.zeros(2)
@@ -79,7 +79,7 @@ class Agent:
         self.lockstep = sc["run"]["mode"] == "lockstep"
         self.priority_order = bool(sc["network"]["priority_order"])
         self.desired_priority = desired_priorities(sc)
-        self.log = SeriesLog()
+        self.log = node.series_log()
         self.qp_infeasible_reported = False
         self.last_u = np.zeros(2)
         self.world_seen = False

@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -167,11 +168,13 @@ def series_bytes_per_tick(scenario: str, ticks: int = 3000) -> dict[str, float]:
     from agents.process import Agent
     from proto import Keys, VehicleState
     from shoal import scenario as scenario_mod
-    from shoal.runtime.node import SeriesLog
+    from shoal.runtime.series import SeriesLog
 
     sc = scenario_mod.load(ROOT / "scenarios" / f"{scenario}.toml", features=False)
+    spill = Path(tempfile.mkdtemp(prefix="shoal-series-"))  # as a process with a RUN_DIR
     node = types.SimpleNamespace(scenario=sc, incarnation=0, keys=Keys("soak"),
                                  publish=lambda *a, **k: b"", wait_timeouts=Counter(),
+                                 series_log=lambda: SeriesLog(spill / "agent"),
                                  stop=types.SimpleNamespace(is_set=lambda: False))
     agent, dt = Agent(node, sc["vehicles"][0]["id"]), 1.0 / sc["run"]["control_rate"]
     pose = np.array(sc["vehicles"][0]["start"], float)
@@ -195,11 +198,14 @@ def series_bytes_per_tick(scenario: str, ticks: int = 3000) -> dict[str, float]:
         return sum(d.size_diff for d in after.compare_to(before, "filename")) / ticks
 
     steps(0, 100)  # the controller's first-step allocations are not per tick
-    x, log = np.zeros((len(sc["vehicles"]), 5)), SeriesLog()
+    x, log = np.zeros((len(sc["vehicles"]), 5)), SeriesLog(spill / "world")
     world_row = lambda: [log.append(t=k * dt, pose=x[:, :3].ravel().copy(),  # noqa: E731
                                     vel=x[:, 3:5].ravel().copy()) for k in range(ticks)]
-    return {"agent": round(retained(lambda: steps(100, ticks))),
-            "world": round(retained(world_row))}
+    try:
+        return {"agent": round(retained(lambda: steps(100, ticks))),
+                "world": round(retained(world_row))}
+    finally:
+        shutil.rmtree(spill, ignore_errors=True)
 
 
 def late_by_part(mcap: Path, dt: float, ticks: int, parts: int) -> dict[str, list[int]]:

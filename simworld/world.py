@@ -50,7 +50,7 @@ from proto import (
     VehicleState,
 )
 from proto.keys import vehicle_id_of
-from shoal.runtime.node import Node, SeriesLog
+from shoal.runtime.node import Node
 from simworld.deadline import DeadlineStats
 from simworld.failsafe import Failsafe
 from simworld.perception import detect_from_scenario, obstacle_poses, obstacles_from_scenario
@@ -90,7 +90,7 @@ class World:
         self.tick_deadline = float("inf")  # realtime: wall time by which its commands count
         self.deadline = DeadlineStats(self.ids, self.ticks, self.dt)
         self.paused = False
-        self.log = SeriesLog()
+        self.log = node.series_log()
         self.clock_t = 0.0  # sim time of the last Clock put
         # the tick's TickRecord: its Clock and every Command received since the last record
         self.record_keys: list[str] = []

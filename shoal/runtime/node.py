@@ -30,6 +30,7 @@ import json
 import math
 import os
 import queue
+import shutil
 import signal
 import sys
 import threading
@@ -44,6 +45,8 @@ import numpy as np
 
 from proto import DecodeError, Keys, Message, decode, encode, key_class
 from shoal import scenario as scenario_mod
+from shoal.runtime.inbox import take
+from shoal.runtime.series import SeriesLog
 from shoal.runtime.transport import ZenohBus, add_zenoh_arguments, options_from_args
 
 INCARNATION_ENV = "SHOAL_INCARNATION"  # set by the launcher: 1, 2, ... for restarts
@@ -282,7 +285,7 @@ class Node:
         is true (returns True), the stop flag is set (False) or `timeout` wall seconds pass
         (returns done()). The caller counts a wait that timed out (`wait_timeouts`)."""
         deadline = None if timeout is None else time.monotonic() + timeout
-        get = self.inbox.get
+        inbox = self.inbox
         while not done():
             if self.stop.is_set():
                 return False
@@ -293,7 +296,7 @@ class Node:
             if deadline is not None and deadline - now <= 0:
                 return done()
             try:
-                item = get(timeout=max(wait, 0.0))
+                item = take(inbox, wait)
             except queue.Empty:
                 item = None
             if item is not None:
@@ -320,7 +323,7 @@ class Node:
                 last = self.inbox.qsize()
                 continue
             try:
-                item = self.inbox.get(timeout=min(quiet_s, left)) if last is None \
+                item = take(self.inbox, min(quiet_s, left)) if last is None \
                     else self.inbox.get_nowait()
             except queue.Empty:
                 break
@@ -386,37 +389,19 @@ class Node:
         if series is not None:
             (self.run_dir / "series").mkdir(parents=True, exist_ok=True)
             np.savez(self.run_dir / "series" / f"{self.out_name}.npz", **series)
+            shutil.rmtree(self.run_dir / "series" / f".{self.out_name}.chunks",
+                          ignore_errors=True)
+
+    def series_log(self) -> SeriesLog:
+        """This process's per-tick series; with a RUN_DIR its full chunks go to
+        `series/.<name>.chunks/` until `write_outputs` joins them (a SIGKILLed process
+        leaves them there)."""
+        spill = None if self.run_dir is None \
+            else self.run_dir / "series" / f".{self.out_name}.chunks"
+        return SeriesLog(spill)
 
     def close(self) -> None:
         self.bus.close()
-
-
-class SeriesLog:
-    """Append-only per-step records turned into arrays at exit (numeric keys only)."""
-
-    def __init__(self) -> None:
-        self.rows: list[dict[str, Any]] = []
-
-    def append(self, **row: Any) -> None:
-        self.rows.append(row)
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        keys: dict[str, None] = {}
-        for r in self.rows:
-            keys.update(dict.fromkeys(r))
-        out = {}
-        for k in keys:
-            vals = [r.get(k) for r in self.rows]
-            sample = next((v for v in vals if v is not None), None)
-            if isinstance(sample, str):
-                out[k] = np.array(["" if v is None else v for v in vals])
-            elif isinstance(sample, (list, tuple, np.ndarray)):
-                width = len(sample)
-                out[k] = np.array([np.full(width, np.nan) if v is None else np.asarray(v, float)
-                                   for v in vals])
-            else:
-                out[k] = np.array([np.nan if v is None else float(v) for v in vals])
-        return out
 
 
 def max_rss_mb() -> float | None:
