@@ -15,6 +15,7 @@ out).
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 import numpy as np
@@ -44,6 +45,7 @@ SAFE_STOP = np.zeros(2)
 PEERS_WAIT_S = 20.0  # wall s an agent waits for the recorder, then its peers, at start-up
 PATH_WAIT_S = 0.5  # wall s an agent waits for a live neighbour's PathInfo of the last tick
 WORLD_GONE_GRACE_S = 5.0  # wall s without the world's token before the agent gives up
+WORLD_POLL_S = 0.25  # wall s between looks at a lost world's token and at the router
 
 
 class Agent:
@@ -87,6 +89,8 @@ class Agent:
         self.supervisor_lost_s: float | None = None  # sim time the supervisor went away
         self.t = 0.0
         self.world_up = False
+        self.world_lost_at = 0.0  # monotonic s since the world's token is away with a router
+        self.world_watched = False  # a look at the lost world is scheduled
         # a restarted agent re-initialises its path variable (docs/faults.md)
         self.resync_pending = node.incarnation > 0 and self.controller.resync
 
@@ -138,13 +142,24 @@ class Agent:
         if up:
             self.world_seen = True
         elif self.world_seen:
-            # the world died, or this process was frozen past the lease (docs/faults.md): stop
-            # only if the world's token does not come back within the grace period
-            self.node.call_later(WORLD_GONE_GRACE_S, self._world_gone)
+            # the world died, or this process was frozen past the lease, or the router is
+            # away (docs/faults.md): stop only if the world's token stays away for the grace
+            # period while a router is there to bring it
+            self.world_lost_at = time.monotonic()
+            if not self.world_watched:
+                self.world_watched = True
+                self.node.call_later(WORLD_POLL_S, self._world_gone)
 
     def _world_gone(self) -> None:
-        if not self.world_up:
+        if self.world_up:
+            self.world_watched = False
+            return
+        if not self.node.bus.connected():  # no router: the way to the world is gone, not it
+            self.world_lost_at = time.monotonic()
+        if time.monotonic() - self.world_lost_at >= WORLD_GONE_GRACE_S:
             self.node.stop.set()
+        else:
+            self.node.call_later(WORLD_POLL_S, self._world_gone)
 
     def on_recorder_alive(self, key: str, up: bool) -> None:
         self.recorder_up = self.recorder_up or up

@@ -8,12 +8,14 @@ from collections import Counter
 import pytest
 from fleet import SCENARIOS, run_fleet
 
+from agents.process import WORLD_GONE_GRACE_S
 from proto import decode
 from shoal.results.recording import _raw_messages
 
 pytestmark = pytest.mark.e2e
 
 ROAD = str(SCENARIOS / "road_3way.toml")
+RESTART_AFTER = 6  # wall s the router is away
 
 def recorded_classes(run_dir):
     """Messages in run.mcap per key class, and the ticks of the recorded Clocks."""
@@ -23,15 +25,17 @@ def recorded_classes(run_dir):
     return counts, ticks
 
 def test_lockstep_fleet_holds_while_the_router_is_away_and_finishes(tmp_path):
-    run = run_fleet(tmp_path / "run", ROAD, "--router",
-                    "--fault", 'kind="kill", process="router", at=5, restart_after=3')
+    # away longer than an agent's grace for a lost world: no router, so the agents wait
+    assert RESTART_AFTER > WORLD_GONE_GRACE_S
+    run = run_fleet(tmp_path / "run", ROAD, "--router", "--fault",
+                    f'kind="kill", process="router", at=5, restart_after={RESTART_AFTER}')
     assert run.proc.returncode == 0, run.proc.stderr
     s = run.summary
     assert s["sim_time_s"] == 15.0  # the run completed
     [out] = s["outages"]
     assert out["kind"] == "router_kill" and out["process"] == "router"
     assert out["missing"] == []  # every process's token came back through the new router
-    assert out["listening_s"] >= 3.0 and out["wall_s"] >= out["listening_s"]
+    assert out["listening_s"] >= RESTART_AFTER and out["wall_s"] >= out["listening_s"]
     # lockstep: sim time held from the kill until the fleet was back (nothing moved unsteered)
     assert out["t_back"] == out["t"] and 5.0 <= out["t"] < 5.0 + 3 / 50
     assert s["failsafe"]["events"] == 0

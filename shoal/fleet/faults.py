@@ -39,8 +39,8 @@ CUT = {"model": "bernoulli", "p": 1.0}
 RESTART_ROLES = ("agent", "supervisor", "recorder", "bridge")
 ROUTERS = ("router", "router-2")  # killed and always restarted (never by the [restart] policy)
 LAUNCHER_KINDS = ("kill", "freeze", "router_link")  # carried out by the launcher
-# an agent stops after this many wall s without the world's liveliness token
-# (agents/process.py WORLD_GONE_GRACE_S): a router away that long ends the fleet
+# an agent stops after this many wall s without the world's liveliness token while it has a
+# router (agents/process.py WORLD_GONE_GRACE_S): a router link cut that long ends the far half
 AGENT_WORLD_GRACE_S = 5.0
 
 
@@ -125,10 +125,6 @@ def parse_fault(table: Any, key: str, ids: list[int]) -> Fault:
         ra = table.get("restart_after")
         process = _process(f"{key}.process", table["process"], ids, kind)
         ra = None if ra is None else _number(f"{key}.restart_after", ra)
-        if process in ROUTERS and ra is not None and ra >= AGENT_WORLD_GRACE_S:
-            raise ScenarioError(f"{key}.restart_after", f"a router away for {ra:g} s ends the "
-                                f"fleet: agents stop {AGENT_WORLD_GRACE_S:g} s after losing the "
-                                "world's token (docs/deployment.md)")
         return Fault(kind, at, process, restart_after=ra)
     if "duration" not in table:
         raise ScenarioError(f"{key}.duration", "missing: how long the fault lasts (s)")
@@ -136,6 +132,11 @@ def parse_fault(table: Any, key: str, ids: list[int]) -> Fault:
     if duration <= 0:
         raise ScenarioError(f"{key}.duration", "must be positive")
     if kind == "router_link":
+        if duration >= AGENT_WORLD_GRACE_S:
+            raise ScenarioError(f"{key}.duration", f"a cut of {duration:g} s ends the fleet: "
+                                "the vehicles on router-2 still have their router and stop "
+                                f"{AGENT_WORLD_GRACE_S:g} s after losing the world's token "
+                                "(docs/deployment.md)")
         return Fault(kind, at, process="router-2", duration=duration)
     if kind == "freeze":
         if "process" not in table:

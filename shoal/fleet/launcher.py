@@ -558,7 +558,8 @@ class Launcher:
             if outage is not None and failure.role == "agent" and code == 0:
                 hint = (f" after the {outage['kind'].replace('_', ' ')} of {outage['process']} "
                         f"at t = {outage['t']:g} s: an agent stops {AGENT_WORLD_GRACE_S:g} s "
-                        "after losing the world's token (docs/deployment.md)")
+                        "after losing the world's token while it has a router "
+                        "(docs/deployment.md)")
             raise RunFailed(f"{failure.name} (pid {failure.proc.pid}) exited with code {code}"
                             f"{hint}: {failure.last_error() or 'no output'} (log: {failure.log}); "
                             f"results so far in {self.run_dir}")

@@ -164,6 +164,7 @@ class Bus(Protocol):
     def subscribe(self, key_expr: str, callback: Callback) -> Any: ...
     def token(self, key: str) -> Any: ...
     def watch_alive(self, key_expr: str, callback: Callable[[str, bool], None]) -> Any: ...
+    def connected(self) -> bool: ...
     def close(self) -> None: ...
 
 
@@ -173,6 +174,7 @@ class ZenohBus:
 
     def __init__(self, opts: ZenohOptions, block: Callable[[str], bool] | None = None) -> None:
         self.session = zenoh.open(zenoh_config(opts))
+        self.mode = opts.mode
         self._pubs: dict[str, zenoh.Publisher] = {}
         self._keep: list[Any] = []
         self._block = block or (lambda key: True)
@@ -226,6 +228,12 @@ class ZenohBus:
             key_expr, zenoh.handlers.Callback(_cb, indirect=False), history=True)
         self._keep.append(sub)
         return sub
+
+    def connected(self) -> bool:
+        """Whether this session can reach the fleet at all: a client only through a router
+        (Zenoh lists none while it has lost its router); a peer or a router always.
+        Main loop only: it calls Zenoh."""
+        return self.mode != "client" or bool(list(self.session.info.routers_zid()))
 
     def close(self) -> None:
         for obj in self._keep:
@@ -290,6 +298,9 @@ class MemoryBus:
             if _matches(key_expr, key):
                 callback(key, True)
         return key_expr
+
+    def connected(self) -> bool:
+        return True
 
     def close(self) -> None:
         self._subs.clear()
