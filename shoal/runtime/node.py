@@ -24,6 +24,7 @@ counted here.
 from __future__ import annotations
 
 import argparse
+import gc
 import heapq
 import itertools
 import json
@@ -356,9 +357,15 @@ class Node:
 
     def announce(self, publishes: tuple[str, ...] = ()) -> None:
         """Declare this process alive (after its subscriptions exist), with the publishers of
-        the keys it will put on (and its events) declared first."""
+        the keys it will put on (and its events) declared first. The set-up is done here, and
+        what it built (modules, scenario, controller, Zenoh objects) lives as long as the
+        process: `gc.freeze()` takes it out of every later garbage collection, whose full
+        passes would otherwise walk it on the main loop (36-69 ms of CPU for a road or
+        cmpf_auv agent, 0.0 ms once frozen; docs/performance.md "Soak")."""
         for key in (*publishes, self.keys.events):
             self.bus.declare(key)
+        gc.collect()
+        gc.freeze()
         self.bus.token(self.keys.alive(self.role, self.ident))
 
     def close_intake(self) -> None:
