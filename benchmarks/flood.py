@@ -127,7 +127,7 @@ def run(out: Path, seconds: float, rate: float | None, mode: str,
     world = json.loads((out / "stats" / "world.json").read_text())
     acc = accounts(out / "stats")
     procs = {f"{p['role']}-{p['id']}" if p["id"] else p["role"]: p for p in s["processes"]}
-    subs = subscriptions(keys, bool(sc["priorities"]), path_listeners(sc) > 0)
+    subs = subscriptions(keys, bool(sc["priorities"]), path_listeners(sc) > 0, ids)
     for name, a in acc.items():  # flood messages put on its keys before the SIGINT that never
         # reached it: lost inside Zenoh (a lower bound: honest traffic on the same keys and the
         # flood during the stop, until the process stopped listening, are not subtracted)

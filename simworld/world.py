@@ -50,7 +50,7 @@ from proto import (
     VehicleState,
 )
 from proto.keys import vehicle_id_of
-from shoal.runtime.node import Node
+from shoal.runtime.node import VEHICLE_CAP, Node
 from simworld.deadline import DeadlineStats
 from simworld.failsafe import Failsafe
 from simworld.perception import detect_from_scenario, obstacle_poses, obstacles_from_scenario
@@ -104,7 +104,7 @@ class World:
         if msg.id != vehicle_id_of(key):  # not the key's vehicle: refused, not recorded
             self.node.counters.reject(key, "foreign")
             return
-        self.record_keys.append(key)  # recorded whether applied or not (late, unknown id)
+        self.record_keys.append(key)  # recorded whether applied or not (late)
         self.record_payloads.append(self.node.payload)
         i = self.index.get(msg.id)
         if i is None:
@@ -311,8 +311,13 @@ class World:
 
 
 def subscribe(node: Node, world: World) -> None:
-    """Every subscription of the world process; the handlers run on the main loop."""
-    node.subscribe(node.keys.cmd("*"), Command, world.on_cmd)
+    """Every subscription of the world process; the handlers run on the main loop. One
+    subscription per vehicle's cmd key, so each has its own bounded intake: a flood on one
+    vehicle's key (in the router topology only that vehicle's user may put there) fills only
+    its own share and never drops another vehicle's Commands, and keys of ids the scenario
+    does not have are not delivered at all."""
+    for vid in world.index:
+        node.subscribe(node.keys.cmd(vid), Command, world.on_cmd, cap=VEHICLE_CAP)
     node.subscribe(node.keys.control, FleetControl, world.on_control)
     node.watch_alive(node.keys.alive_all, world.on_alive)
 

@@ -70,7 +70,7 @@ def test_flood_is_survived_counted_and_stopped(tmp_path):
         assert a["balanced"], (name, a["by_class"])  # every arrival used or counted dropped
         arrived = a["by_class"]["arrived"]
         sent: dict[str, int] = {}  # flood messages sent on the keys it subscribes to, by class
-        for expr in subscriptions(keys, bool(sc["priorities"]), False)[name.split("-")[0]]:
+        for expr in subscriptions(keys, bool(sc["priorities"]), False, ids)[name.split("-")[0]]:
             cls = key_class(expr)
             sent[cls] = sent.get(cls, 0) + sum(n for key, n in result["sent"].items()
                                                if _matches(expr, key))

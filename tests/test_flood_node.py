@@ -14,7 +14,14 @@ from fleet import SCENARIOS
 from proto import Clock, Command, Event, FleetControl, Keys, PathInfo, Priorities, TickRecord
 from shoal import scenario as scenario_mod
 from shoal.fleet.fuzz import FAMILIES, accounts, bad_payloads, flood_pool, flood_targets, template
-from shoal.runtime.node import INBOX_CAP, MAX_PAYLOAD, Node, kind_prefix, looks_like
+from shoal.runtime.node import (
+    INBOX_CAP,
+    MAX_PAYLOAD,
+    VEHICLE_CAP,
+    Node,
+    kind_prefix,
+    looks_like,
+)
 from shoal.runtime.transport import free_port
 
 KINDS = (Clock, Command, PathInfo, Priorities, FleetControl, TickRecord, Event)
@@ -55,7 +62,7 @@ def test_a_full_subscription_drops_and_every_arrival_is_counted_once(tmp_path):
         node.bus.subscribe = lambda expr, cb: callbacks.setdefault(expr, cb)  # no network
         used: list[int] = []
         node.subscribe(node.keys.cmd("*"), Command, lambda key, msg: used.append(msg.tick))
-        cmd_cb = callbacks[node.keys.cmd("*")]
+        cmd_cb = callbacks[node.keys.cmd("*")]  # one subscription of the default cap
         pool = flood_pool(flood_targets(Keys("intake"), [1, 2]), [1, 2], seed=2)
         flood = pool["shoal/intake/vehicle/1/cmd"]
         # the main loop is held: the first INBOX_CAP that pass the check are queued
@@ -163,5 +170,34 @@ def test_a_drain_that_is_done_takes_only_what_is_queued(tmp_path):
 
         assert node.drain(quiet_s=60.0, cap_s=60.0, done=done) == 11
         assert n[0] == 1 and node.inbox.qsize() == 0
+    finally:
+        node.close()
+
+
+def test_a_flood_on_one_vehicles_cmd_key_never_drops_anothers_commands(tmp_path):
+    """The world hears each vehicle's cmd key through a subscription of its own: a flood that
+    fills vehicle 1's share of the inbox leaves vehicle 2's Commands queued and applied, and
+    a key of an id the scenario does not have is not subscribed at all."""
+    from proto import encode
+    from simworld import world as world_process
+
+    node = make_node(tmp_path)
+    try:
+        callbacks = {}
+        node.bus.subscribe = lambda expr, cb: callbacks.setdefault(expr, cb)  # no network
+        world = world_process.World(node, [])
+        world_process.subscribe(node, world)
+        ids = [v["id"] for v in node.scenario["vehicles"]]
+        assert {node.keys.cmd(v) for v in ids} <= set(callbacks)
+        assert node.keys.cmd("*") not in callbacks and node.keys.cmd(99) not in callbacks
+        world.tick, world.tick_deadline = 5, float("inf")
+        flood = encode(Command(id=1, tick=5, u=[0.0, 0.0]))
+        for _ in range(3 * INBOX_CAP):
+            callbacks[node.keys.cmd(1)](node.keys.cmd(1), flood)
+        callbacks[node.keys.cmd(2)](node.keys.cmd(2), encode(Command(id=2, tick=5, u=[0.5, 0.0])))
+        assert node.counters.as_dict()["inbox_dropped"]["cmd"] == 3 * INBOX_CAP - VEHICLE_CAP
+        assert node.inbox.qsize() == VEHICLE_CAP + 1
+        node.drain()
+        assert world.cmds[2].u == [0.5, 0.0]  # vehicle 2's Command was not dropped
     finally:
         node.close()

@@ -317,11 +317,13 @@ def two_vehicle_scenario(source: Path, dest: Path) -> Path:
     return dest
 
 
-def subscriptions(keys: Keys, gate: bool, paths: bool) -> dict[str, list[str]]:
+def subscriptions(keys: Keys, gate: bool, paths: bool,
+                  vehicle_ids: list[int]) -> dict[str, list[str]]:
     """The key expressions each role subscribes to (docs/protocol.md): `gate` the scenario's
     priorities gate (the supervisor then follows the TickRecord, else the progress Clock),
-    `paths` whether the agents' controllers hear every vehicle's PathInfo."""
-    return {"world": [keys.cmd("*"), keys.control],
+    `paths` whether the agents' controllers hear every vehicle's PathInfo; the world hears
+    the cmd key of each of `vehicle_ids`."""
+    return {"world": [*(keys.cmd(v) for v in vehicle_ids), keys.control],
             "agent": [keys.clock, keys.priorities] + ([keys.path("*")] if paths else []),
             "supervisor": [keys.record if gate else keys.progress],
             "recorder": [keys.record, keys.priorities, keys.control, keys.events]}

@@ -9,9 +9,10 @@ counts); everything else (decode, observe, step, publish) runs on the process's 
 `Node.run_until`, one message at a time, in arrival order.
 
 Bounded inbox (docs/faults.md, flood): each subscription may have at most INBOX_CAP of its
-messages (and INBOX_BYTES) waiting; one more is dropped and counted (`inbox_dropped`), so a
-flood on one key can neither grow the process's memory nor queue the other keys' messages (the
-world's Clock) behind an unbounded backlog, and a stop request is handled within a bounded time.
+messages (VEHICLE_CAP for one vehicle's own key; in bytes, 16 KiB a message) waiting; one more
+is dropped and counted (`inbox_dropped`), so a flood on one key can neither grow the process's
+memory nor queue the other keys' messages (the world's Clock) behind an unbounded backlog, and
+a stop request is handled within a bounded time.
 Every message that reaches a callback is accounted, each term counted where it happens:
 `arrived` = `delivered` (handed to its handler) + `undecodable` + `malformed_before_decode` +
 `inbox_dropped` + `left_at_stop` (still queued when the process wrote its counters); of the
@@ -76,10 +77,16 @@ BLOCKING_CLASSES = frozenset({"clock", "cmd", "path", "priorities", "control"})
 # (S flooded subscriptions, c the main loop's cost per flood message, measured 2-4 us): with
 # S = 3, 12 ms, well inside one control period (docs/faults.md, flood).
 INBOX_CAP = 1024
-# Bytes of one subscription that may wait: INBOX_CAP messages of 16 KiB, over three times a
+# Bytes of one subscription that may wait: its cap in messages of 16 KiB, over three times a
 # 50-vehicle Clock (4.7 kB) and ten times a Command with 50 active rows (1.5 kB); the inbox of a
-# process with S subscriptions then holds at most S x 16 MiB, whatever the flood's sizes.
-INBOX_BYTES = INBOX_CAP * 16 * 1024
+# process then holds at most 16 KiB per message its subscriptions may queue, whatever the
+# flood's sizes.
+MESSAGE_BYTES = 16 * 1024
+# The cap of a subscription to one vehicle's own key (the world's cmd/<id>): its honest traffic
+# is one message per tick (two with a late one), and a message is of use only for its tick, so
+# 64 queued are 32 or more ticks behind and late anyway; a flood on that key waits behind at
+# most 64 of them (docs/faults.md, flood).
+VEHICLE_CAP = 64
 MAX_PAYLOAD = 1 << 20  # bytes: what proto.decode accepts at most
 # where a msgpack map's first key starts, by its first byte (fixmap, map16, map32)
 MAP_BODY = {**dict.fromkeys(range(0x80, 0x90), 1), 0xDE: 3, 0xDF: 5}
@@ -228,22 +235,25 @@ class Node:
             return None
 
     def subscribe(self, key_expr: str, expected: type[Message] | None,
-                  handler: Callable[[str, Any], None], max_bytes: int = MAX_PAYLOAD) -> None:
-        """handler(key, msg) on the main loop for each valid message on key_expr."""
-        self.bus.subscribe(key_expr, self._intake(key_expr, expected, handler, max_bytes))
+                  handler: Callable[[str, Any], None], max_bytes: int = MAX_PAYLOAD,
+                  cap: int = INBOX_CAP) -> None:
+        """handler(key, msg) on the main loop for each valid message on key_expr; at most
+        `cap` of them queued."""
+        self.bus.subscribe(key_expr, self._intake(key_expr, expected, handler, max_bytes, cap))
 
     def subscribe_raw(self, key_expr: str, handler: Callable[[str, bytes], None]) -> None:
         """handler(key, payload) on the main loop, undecoded (the recorder: it keeps every
         payload, so nothing is rejected before the handler)."""
-        self.bus.subscribe(key_expr, self._intake(key_expr, RAW, handler, None))
+        self.bus.subscribe(key_expr, self._intake(key_expr, RAW, handler, None, INBOX_CAP))
 
     def _intake(self, key_expr: str, expected: Any, handler: Callable[[str, Any], None],
-                max_bytes: int | None) -> Callable[[str, bytes], None]:
+                max_bytes: int | None, cap: int) -> Callable[[str, bytes], None]:
         """The Zenoh callback of one subscription: count, reject what cannot be a message
-        (max_bytes None: nothing), drop beyond INBOX_CAP or INBOX_BYTES queued, hand over the
-        rest."""
+        (max_bytes None: nothing), drop beyond `cap` messages or cap x MESSAGE_BYTES queued,
+        hand over the rest."""
         intake = _Intake(key_class(key_expr))
         cls, c, lock = intake.cls, self.counters, self.counters.intake_lock
+        cap_bytes = cap * MESSAGE_BYTES
         put, now = self.inbox.put, time.monotonic
         prefix = kind_prefix(expected) if max_bytes is not None and expected is not None \
             else b""
@@ -255,8 +265,7 @@ class Node:
                 c.arrived[cls] += 1
                 if max_bytes is not None and not looks_like(payload, prefix, max_bytes):
                     c.early_malformed[cls] += 1
-                elif intake.queued >= INBOX_CAP \
-                        or intake.queued_bytes + len(payload) > INBOX_BYTES:
+                elif intake.queued >= cap or intake.queued_bytes + len(payload) > cap_bytes:
                     c.inbox_dropped[cls] += 1
                     return
                 else:  # queued under the lock: once the intake is closed nothing comes in
