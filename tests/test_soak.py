@@ -22,7 +22,7 @@ from benchmarks.soak import growth_per_hour, rss_summary, sample_fleet  # noqa: 
 SIM_S = 100.0  # sim s (realtime: about as many wall s), 1000 control ticks at 10 Hz
 SAMPLE_S = 2.0  # wall s between samples: 35+ samples after the warm-up
 WARMUP_S = 30.0  # wall s from the launch: start-up, imports, the recorder's first chunks
-GROWTH_MIB_PER_H = 45.0  # the in-memory series by design: the agents' 1 h soak slope
+GROWTH_MIB_PER_H = 5.0  # the 1 h soak's fastest: the recorder's chunk index, 2.86 MiB/h
 STEP_MIB = 2.0  # allocator steps one sample can show (pymalloc arenas, heap top)
 # Zenoh's shared memory: its 16 MiB pool, a 1.25 MiB segment, 12 KiB per peer (17.4 measured)
 ZENOH_SHM_MIB = 18.0
