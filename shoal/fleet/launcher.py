@@ -480,6 +480,13 @@ class Launcher:
         return True
 
     def run(self) -> int:
+        deferred = contextlib.ExitStack()  # signals held from the stop until the summary
+        try:
+            return self._run(deferred)
+        finally:
+            deferred.close()
+
+    def _run(self, deferred: contextlib.ExitStack) -> int:
         self.plan()
         wall0 = time.monotonic()
         watcher = None
@@ -527,11 +534,12 @@ class Launcher:
         except KeyboardInterrupt:
             interrupted = True
         finally:
+            # a second Ctrl-C/SIGTERM must cut short neither the cleanup (orphans) nor the
+            # results: from here until the summary is written it is only noted
+            again = deferred.enter_context(deferred_interrupts())
             if not self.opts.quiet and sys.stderr.isatty():
                 print(file=sys.stderr)
-            with deferred_interrupts() as again:  # a second Ctrl-C/SIGTERM must not cut the
-                self.stop_all(failure is not None or interrupted)  # cleanup short (orphans)
-            interrupted |= again()
+            self.stop_all(failure is not None or interrupted)
             if watcher is not None:
                 self.watcher = None
                 watcher.close()
@@ -547,6 +555,8 @@ class Launcher:
         records = [r for c in self.children for r in c.records()]
         data = RunData.load(self.run_dir, self.scenario, records, wall)
         self.summary = write_summary(data)
+        deferred.close()
+        interrupted |= again()
         if interrupted:
             print(f"shoal run: interrupted; partial results in {self.run_dir}", file=sys.stderr)
             return 130
