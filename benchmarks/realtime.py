@@ -7,7 +7,8 @@ benchmarks/results/realtime.json.
 Per run: late commands (the world applied an older command because the tick's had not
 arrived), the 99th percentile of the applied command's age and of the response time (state out
 to command in), world overruns (ticks the world itself started a period late), the exact
-safety check's violations, QP fallbacks and goals. Run it on an otherwise idle machine.
+safety check's violations and how far it trailed the fleet, QP fallbacks and goals. Run it on
+an otherwise idle machine.
 """
 
 from __future__ import annotations
@@ -50,7 +51,9 @@ def run(scenario: str, mode: str, duration: float | None, out: Path) -> dict:
             "world_overruns": d["world_overruns"],
             "wait_timeouts": s["lockstep"]["wait_timeouts_total"],
             "failsafe_events": s["failsafe"]["events"],
-            "violations": safety.get("violations"), "fallbacks": s["qp"]["fallbacks"],
+            "violations": safety.get("violations"),
+            "check_lag_max_s": safety.get("check_lag_max_s"),
+            "fallbacks": s["qp"]["fallbacks"],
             "goals": f"{goals.get('reached')}/{goals.get('total')}" if goals else None}
 
 
@@ -72,8 +75,8 @@ def main() -> int:
     load1 = os.getloadavg()[0]
     print(f"load average before / after: {load0:.2f} / {load1:.2f}")
     cols = ["run", "sim_time_s", "speed_ratio", "late_commands", "command_age_p99_ms",
-            "response_ms_p99", "world_overruns", "wait_timeouts", "violations", "fallbacks",
-            "goals"]
+            "response_ms_p99", "world_overruns", "wait_timeouts", "violations",
+            "check_lag_max_s", "fallbacks", "goals"]
     print(" | ".join(cols))
     for r in rows:
         print(" | ".join(str(r[c]) for c in cols))

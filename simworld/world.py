@@ -59,6 +59,9 @@ from simworld.state import MinSeparation, TrueState
 STARTUP_TIMEOUT_S = 60.0
 PAUSED_CLOCK_S = 0.5  # wall period of the paused=True Clock while the fleet is paused
 CONTROL_ACTIONS = ("pause", "resume", "stop")
+# the wait at the end for the exact check of the substeps it has not reached yet; it trails the
+# fleet by `check_lag_max_s` (below 1 s measured on the road scenarios, docs/performance.md)
+CHECK_FINISH_S = 60.0
 PROGRESS_S = 0.2  # wall period of the progress Clock for the launcher (a progress line)
 
 
@@ -76,11 +79,11 @@ class World:
         self.failsafe = Failsafe(self.ids, w["failsafe_hold_s"])
         self.obstacles = obstacles_from_scenario(sc)
         self.sensor_range = float(sc["safety"]["sensor_range"])
-        self.monitor = None
+        self.check_worker = None  # the exact safety check, in a child process
         if sc["safety"]["exact_check"]:
-            from simworld.safety import SafetyMonitor
+            from simworld.check_worker import CheckWorker
 
-            self.monitor = SafetyMonitor(sc)
+            self.check_worker = CheckWorker(sc, idle=self.run["mode"] == "realtime")
         self.separation = MinSeparation(self.n)  # closest true distance of any two vehicles
         self.wait_for = wait_for
         self.alive: set[str] = set()
@@ -98,6 +101,7 @@ class World:
         self.next_progress = 0.0  # wall time of the next progress Clock
         self.record_ready: TickRecord | None = None  # closed, put after the next Clock
         self.to_check: list[tuple[float, np.ndarray]] = []  # (t, true poses) per substep
+        self.integrated_at = 0.0  # wall time of the last integration (the substeps' age)
 
     # --- handlers (on the main loop): decode already done by Node ---
     def on_cmd(self, key: str, msg: Command) -> None:
@@ -214,6 +218,7 @@ class World:
         """One control period; each substep's true poses wait in `self.to_check` for the
         safety check, which runs once the next Clock is out."""
         self.to_check += self.state.integrate(t, self.dt, self.substeps)
+        self.integrated_at = time.monotonic()
 
     def bookkeeping(self) -> None:
         """What the next tick does not wait for, done while the agents compute it: the
@@ -221,14 +226,28 @@ class World:
         if self.record_ready is not None:
             self.node.publish(self.node.keys.record, self.record_ready)
             self.record_ready = None
-        for t, poses in self.to_check:
-            self.check_safety(t, poses)
-        self.to_check.clear()
+        if self.to_check:
+            self.check_safety(self.to_check)
+            self.to_check = []
 
-    def check_safety(self, t: float, poses: np.ndarray) -> None:
-        self.separation.update(poses[:, :2])
-        if self.monitor is not None:
-            self.monitor.check(t, poses, obstacle_poses(self.obstacles, t))
+    def check_safety(self, substeps: list[tuple[float, np.ndarray]]) -> None:
+        """The closest vehicle distance, and the tick's substeps to the exact check."""
+        for _, poses in substeps:
+            self.separation.update(poses[:, :2])
+        if self.check_worker is not None:
+            self.check_worker.check([(t, poses, obstacle_poses(self.obstacles, t),
+                                      self.integrated_at) for t, poses in substeps])
+
+    def safety_summary(self) -> dict[str, Any] | None:
+        """The exact check's summary (docs/safety.md "World safety check") with
+        `check_lag_max_s`; None when the check is off or its process did not finish within
+        CHECK_FINISH_S (counted as the wait timeout `safety_check`)."""
+        if self.check_worker is None:
+            return None
+        out = self.check_worker.summary(CHECK_FINISH_S)
+        if out is None:
+            self.node.wait_timeouts["safety_check"] += 1
+        return out
 
     # --- main loop ---
     def run_loop(self) -> None:
@@ -305,7 +324,7 @@ class World:
             "deadline": self.deadline.summary(),
             "rejoins": self.failsafe.rejoins,
             "loop_wall_s": getattr(self, "loop_wall_s", 0.0),
-            "safety": self.monitor.summary() if self.monitor is not None else None,
+            "safety": self.safety_summary(),
         }
         return series, extra
 

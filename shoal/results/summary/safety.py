@@ -23,6 +23,7 @@ def safety(d: RunData) -> dict[str, Any]:
         barrier[cls] = min(mins) if mins else None
     return {"safety": {"violations": world.get("violations"),
                        "min_clearance_m": num(world.get("min_clearance_m")),
+                       "check_lag_max_s": num(world.get("check_lag_max_s")),
                        "barrier_min": barrier,
                        "sampled_margins": sampled_margins(d.scenario)}}
 
