@@ -65,6 +65,30 @@ def test_a_campaign_without_the_exact_check_reports_no_violation_count():
     assert checked["violations"] == 0 and checked["violations_unchecked_runs"] == 1
 
 
+def test_a_cpf_campaign_counts_the_runs_that_came_inside_the_safety_distance():
+    """CPF runs have no exact check; their safety is D_s between vehicles and between virtual
+    points (summary `cpf`): a run below D_s in either counts, as do fallbacks, missed goals
+    and crossing deadlocks."""
+    cpf = {"cpf_safety_distance_m": 1.0, "cpf_deadlock": False, "violations": None,
+           "min_clearance_m": None, "fallbacks": 0, "goals_reached": None, "goals_total": None}
+    rows = [_row(**cpf, cpf_min_vehicle_distance_m=1.02, cpf_min_virtual_point_distance_m=1.01),
+            _row(**{**cpf, "fallbacks": 9}, cpf_min_vehicle_distance_m=1.03,
+                 cpf_min_virtual_point_distance_m=0.99),
+            _row(**{**cpf, "cpf_deadlock": True}, cpf_min_vehicle_distance_m=0.47,
+                 cpf_min_virtual_point_distance_m=1.01)]
+    out = fold(rows)
+    assert out["cpf_distance_violations"] == 2 and out["cpf_deadlocks"] == 1
+    assert out["cpf_min_vehicle_distance_m"] == 0.47
+    assert out["cpf_min_virtual_point_distance_m"] == 0.99
+    assert out["fallbacks"] == 9 and out["goals_missed_runs"] is None
+    line = table_row(1, 1, {**rows[1], "exit_code": 0}).split()
+    assert line[-4] == "9" and line[-2] == "1.030" and line[-1] == "0.990"
+    road = fold([_row(fallbacks=0, goals_reached=6, goals_total=6),
+                 _row(fallbacks=3, goals_reached=4, goals_total=6)])
+    assert road["goals_missed_runs"] == 1 and road["fallbacks"] == 3
+    assert road["cpf_distance_violations"] is None and road["cpf_deadlocks"] is None
+
+
 def test_a_run_whose_coordination_never_recovers_counts_its_whole_remainder():
     rows = [_row(coordination_recovery_s={"below_s": None, "settled_s": None,
                                           "stays_below_s": 140.0}),

@@ -16,7 +16,9 @@ import numpy as np
 
 CAMPAIGN_KEYS = ("runs", "violations", "violations_unchecked_runs", "min_clearance_m",
                  "crashes_unexpected", "restarts", "rejoin_time_s_max", "deadlocks",
-                 "malformed_dropped")
+                 "malformed_dropped", "fallbacks", "goals_missed_runs",
+                 "cpf_distance_violations", "cpf_min_vehicle_distance_m",
+                 "cpf_min_virtual_point_distance_m", "cpf_deadlocks")
 
 
 def plan_run(seed: int, vehicle_ids: list[int], duration: float) -> list[str]:
@@ -54,7 +56,16 @@ def run_result(run_dir: Path, exit_code: int | None, error: str = "") -> dict[st
         malformed_dropped=s.get("messages", {}).get("malformed_dropped", 0),
         faults=s.get("faults", {}).get("injected", []),
         coordination_error_max=s.get("coordination_error_max"),
+        fallbacks=(s.get("qp") or {}).get("fallbacks"),
     )
+    goals = s.get("goals") or {}
+    row.update(goals_reached=goals.get("reached"), goals_total=goals.get("total"))
+    cpf = s if "safety_distance_m" in s else {}  # the cpf keys of summary.json (docs/summary.md)
+    row.update(cpf_safety_distance_m=cpf.get("safety_distance_m"),
+               cpf_min_vehicle_distance_m=cpf.get("min_vehicle_distance_m"),
+               cpf_min_virtual_point_distance_m=cpf.get("min_virtual_point_distance_m"),
+               cpf_deadlock=(cpf.get("deadlock") or {}).get("detected") if cpf else None,
+               cpf_passed=len((cpf.get("crossing") or {}).get("order", [])) if cpf else None)
     agent_restarts = [r["t"] for r in s.get("restarts", []) if r["process"].startswith("agent-")]
     if agent_restarts and s.get("coordination_error_max") is not None:
         row["coordination_recovery_s"] = coordination_recovery(run_dir, agent_restarts[0])
@@ -113,9 +124,16 @@ def fold(rows: list[dict[str, Any]]) -> dict[str, Any]:
     def values(key: str) -> list[float]:
         return [r[key] for r in rows if r.get(key) is not None]
 
+    def least(key: str) -> float | None:
+        vals = values(key)
+        return min(vals) if vals else None
+
     rejoins = [x for r in rows for x in r.get("rejoin_time_s", [])]
     clear = values("min_clearance_m")
     checked = values("violations")  # runs with the world's exact check (others: unknown)
+    with_goals = [r for r in rows if r.get("goals_total")]
+    cpf = [r for r in rows if r.get("cpf_safety_distance_m") is not None
+           and r.get("cpf_min_vehicle_distance_m") is not None]
     return {
         "runs": len(rows),
         "violations": int(sum(checked)) if checked else None,
@@ -127,6 +145,16 @@ def fold(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "deadlocks": sum(1 for r in rows if r.get("deadlock")),
         "malformed_dropped": int(sum(values("malformed_dropped"))),
         "coordination_recovery_s_max": _worst_recovery(rows),
+        "fallbacks": int(sum(values("fallbacks"))) if values("fallbacks") else None,
+        "goals_missed_runs": sum(1 for r in with_goals if (r.get("goals_reached") or 0)
+                                 < r["goals_total"]) if with_goals else None,
+        "cpf_distance_violations": sum(
+            1 for r in cpf if min(r["cpf_min_vehicle_distance_m"],
+                                  r.get("cpf_min_virtual_point_distance_m") or np.inf)
+            < r["cpf_safety_distance_m"]) if cpf else None,
+        "cpf_min_vehicle_distance_m": least("cpf_min_vehicle_distance_m"),
+        "cpf_min_virtual_point_distance_m": least("cpf_min_virtual_point_distance_m"),
+        "cpf_deadlocks": sum(1 for r in cpf if r.get("cpf_deadlock")) if cpf else None,
     }
 
 
@@ -136,7 +164,8 @@ def _cell(value: Any, fmt: str = "") -> str:
 
 
 TABLE_HEADER = (f"{'run':>4} {'seed':>5} {'exit':>4} {'viol':>5} {'clear_m':>8} {'restarts':>8} "
-                f"{'rejoin_s':>8} {'malformed':>9} {'coord_s':>7}")
+                f"{'rejoin_s':>8} {'malformed':>9} {'coord_s':>7} {'fallbk':>6} {'goals':>5} "
+                f"{'cpf_d_m':>7} {'cpf_vd_m':>8}")
 
 
 def table_row(i: int, seed: int, row: dict[str, Any]) -> str:
@@ -145,7 +174,15 @@ def table_row(i: int, seed: int, row: dict[str, Any]) -> str:
     coord = (row.get("coordination_recovery_s") or {}).get("settled_s")
     return (f"{i:>4} {seed:>5} {row['exit_code']!s:>4} {_cell(row['violations']):>5} "
             f"{_cell(row['min_clearance_m'], '.3f'):>8} {row['restarts']:>8} "
-            f"{_cell(rj, '.2f'):>8} {row['malformed_dropped']:>9} {_cell(coord, '.1f'):>7}")
+            f"{_cell(rj, '.2f'):>8} {row['malformed_dropped']:>9} {_cell(coord, '.1f'):>7} "
+            f"{_cell(row.get('fallbacks')):>6} {_goals_cell(row):>5} "
+            f"{_cell(row.get('cpf_min_vehicle_distance_m'), '.3f'):>7} "
+            f"{_cell(row.get('cpf_min_virtual_point_distance_m'), '.3f'):>8}")
+
+
+def _goals_cell(row: dict[str, Any]) -> str:
+    total = row.get("goals_total")
+    return "n/a" if not total else f"{row.get('goals_reached') or 0}/{total}"
 
 
 def totals_line(result: dict[str, Any]) -> str:
