@@ -256,10 +256,14 @@ class Agent:
 
     def resync(self, obs: Observation) -> bool:
         """Re-initialise a restarted agent's gamma: the neighbours' consensus (coordinated
-        controllers, once one is heard) or the closest point of its own finite path. True once
-        done (or when neither applies: it keeps gamma0)."""
+        controllers, once one is heard; cpf: the nearest gamma to it whose virtual point keeps
+        D_s from the neighbours') or the closest point of its own finite path. True once done
+        (or when neither applies: it keeps gamma0)."""
         if self.controller.coordinated:
             gamma = consensus_gamma(self.neighbours.values(), obs.t)
+            separate = getattr(self.controller, "separated_resync", None)  # cpf: keep D_s
+            if gamma is not None and separate is not None:
+                gamma = separate(gamma, obs)
             if gamma is None:
                 return False
         else:

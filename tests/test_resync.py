@@ -5,8 +5,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from shoal.control.resync import closest_gamma, consensus_gamma
-from shoal.geometry.paths import BSplinePath
+from shoal.control.resync import closest_gamma, consensus_gamma, separated_gamma
+from shoal.geometry.paths import BSplinePath, Line
 
 
 def test_closest_point_of_the_own_path():
@@ -20,3 +20,27 @@ def test_consensus_of_the_neighbours_advanced_to_now():
            SimpleNamespace(gamma=13.0, gamma_dot=0.5, t=9.0)]
     assert consensus_gamma(nbs, 10.0) == pytest.approx((12.0 + 13.5) / 2)
     assert consensus_gamma([], 10.0) is None
+
+
+def test_a_restarted_cpf_vehicle_takes_the_nearest_gamma_that_keeps_d_s_from_every_neighbour():
+    """At a crossing the consensus gamma puts every virtual point at the crossing; the restarted
+    vehicle's gamma is the nearest one to it whose virtual point keeps D_s from all of its
+    neighbours' (brute force: a fine scan of the path)."""
+    path = Line(np.array([-10.0, 0.0]), np.array([10.0, 0.0]))  # gamma = arc length from (-10, 0)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        others = [rng.uniform([-6, -1.5], [6, 1.5]) for _ in range(rng.integers(1, 4))]
+        target = float(rng.uniform(2.0, 18.0))
+        g = separated_gamma(path, target, others, 1.0, path.length)
+        scan = np.linspace(0.0, path.length, 200_001)
+        pts = path.start + scan[:, None] / path.length * (path.end - path.start)
+        ok = np.min([np.hypot(*(pts - x).T) for x in others], axis=0) >= 1.0
+        best = scan[ok][np.argmin(np.abs(scan[ok] - target))]
+        assert g is not None
+        assert min(np.hypot(*(path.point(g) - x)) for x in others) >= 1.0
+        assert abs(g - target) <= abs(best - target) + 1e-2  # the grid's spacing
+    assert separated_gamma(path, 10.0, [], 1.0, path.length) == 10.0  # nobody near: the target
+    free = separated_gamma(path, 10.0, [np.array([0.0, 5.0])], 1.0, path.length)
+    assert free == 10.0  # a far neighbour does not move it
+    assert separated_gamma(path, 10.0, [np.array([0.0, 0.0])], 1.0, path.length) \
+        == pytest.approx(9.0, abs=1e-2)  # the crossing point (gamma 10) is taken: 1 m back

@@ -48,6 +48,7 @@ from shoal.control.cpf import (
     safe_pf_command,
 )
 from shoal.control.cpf_shared import shared_command, shared_rate
+from shoal.control.resync import separated_gamma
 from shoal.control.stale import reach_radius
 from shoal.defaults import setting
 from shoal.errors import ScenarioError
@@ -146,6 +147,15 @@ class CooperativePathFollowing:
             est.u_change = self.speed_limit
             est.extra_distance = reach_radius(age, self.speed_limit)
         return est, gamma
+
+    def separated_resync(self, target: float, obs: Observation) -> float | None:
+        """A restarted vehicle's gamma (agents/process.py `resync`): the one closest to the
+        consensus `target` whose virtual point keeps D_s from every heard neighbour's virtual
+        point (dead-reckoned to now), `separated_gamma`; None: none found, hold and retry."""
+        points = [est.x_d for n in obs.neighbours.values()
+                  if (est := self._estimate(n, obs.t)[0]) is not None]
+        return separated_gamma(self.path, target, points, self.gains.safety_distance,
+                               float(getattr(self.path, "length", math.inf)))
 
     def _update_overtake(self, outer: CpfSolution, priorities: dict[int, int],
                          x_d: np.ndarray, grad: np.ndarray, obs: Observation,

@@ -4,7 +4,11 @@ A restarted agent has lost its gamma. Two pure rules:
 - `closest_gamma`: the closest point of its own path of finite length to where it is now
   (path following: it continues from where it stands instead of driving back to gamma0);
 - `consensus_gamma`: the mean of its neighbours' last gammas, each advanced by its gamma_dot to
-  now (coordinated controllers: it rejoins the consensus instead of starting from gamma0).
+  now (coordinated controllers: it rejoins the consensus instead of starting from gamma0);
+- `separated_gamma`: for CPF, the gamma closest to that consensus whose virtual point keeps the
+  safety distance from every neighbour's virtual point, so the outer barrier (4.28) holds from
+  the first step (the consensus alone put a restarted vehicle's virtual point 0.13 m from a
+  neighbour's at a crossing: at equal gammas every virtual point is at the crossing).
 """
 
 from __future__ import annotations
@@ -24,6 +28,31 @@ def closest_gamma(path: Any, position: np.ndarray, length: float, samples: int =
     fine = np.linspace(lo, hi, 50)
     d = [float(((path.point(g) - position[:2]) ** 2).sum()) for g in fine]
     return float(fine[int(np.argmin(d))])
+
+
+def separated_gamma(path: Any, target: float, others: list[np.ndarray], distance: float,
+                    length: float = np.inf, per_metre: int = 100) -> float | None:
+    """The gamma closest to `target` with |p_d(gamma) - x_j| >= distance for every x_j of
+    `others`; None when none of the candidates keeps them all.
+
+    Candidates: `target` and a grid with `per_metre` points per unit of gamma over
+    target +- (2 len(others) + 1) distance, clipped to [0, length]. Each is checked exactly,
+    so a returned gamma keeps every distance. On a path parametrised by arc length (|grad p_d|
+    = 1) a straight stretch loses at most an interval of length 2 distance to each disc, so the
+    window holds a feasible candidate there; on a curved one it may not (then None)."""
+    others = [np.asarray(x, float)[:2] for x in others]
+    half = (2 * len(others) + 1) * distance
+    lo, hi = max(0.0, target - half), min(length, target + half)
+    grid = np.concatenate([[min(max(target, lo), hi)],
+                           np.linspace(lo, hi, max(2, int(np.ceil((hi - lo) * per_metre)) + 1))])
+    if not others:
+        return float(grid[0])
+    pts = np.array([path.point(g) for g in grid])
+    gap = np.min([np.hypot(*(pts - x).T) for x in others], axis=0)
+    ok = np.flatnonzero(gap >= distance)
+    if not ok.size:
+        return None
+    return float(grid[ok[np.argmin(np.abs(grid[ok] - target))]])
 
 
 def consensus_gamma(neighbours: Iterable[Any], t: float) -> float | None:
