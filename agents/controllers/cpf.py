@@ -150,8 +150,12 @@ class CooperativePathFollowing:
 
     def separated_resync(self, target: float, obs: Observation) -> float | None:
         """A restarted vehicle's gamma (agents/process.py `resync`): the one closest to the
-        consensus `target` whose virtual point keeps D_s from every heard neighbour's virtual
-        point (dead-reckoned to now), `separated_gamma`; None: none found, hold and retry."""
+        consensus `target` whose virtual point keeps D_s from every neighbour's virtual point
+        (dead-reckoned to now), `separated_gamma`. None (hold and retry) until every vehicle
+        of the scenario has been heard (a neighbour not heard yet could be anywhere on its
+        path), or when no such gamma is found."""
+        if set(self.paths) - {self.id} - set(obs.neighbours):
+            return None
         points = [est.x_d for n in obs.neighbours.values()
                   if (est := self._estimate(n, obs.t)[0]) is not None]
         return separated_gamma(self.path, target, points, self.gains.safety_distance,
