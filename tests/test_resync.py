@@ -44,3 +44,34 @@ def test_a_restarted_cpf_vehicle_takes_the_nearest_gamma_that_keeps_d_s_from_eve
     assert free == 10.0  # a far neighbour does not move it
     assert separated_gamma(path, 10.0, [np.array([0.0, 0.0])], 1.0, path.length) \
         == pytest.approx(9.0, abs=1e-2)  # the crossing point (gamma 10) is taken: 1 m back
+
+
+def _crossing_vehicle(vid: int):
+    from agents.controllers import make_controller
+    from shoal.scenario import load
+    from tests.fleet import SCENARIOS
+
+    scenario = load(SCENARIOS / "cpf_crossing.toml")
+    i = [v["id"] for v in scenario["vehicles"]].index(vid)
+    return scenario, make_controller(scenario["vehicles"][i], scenario, f"vehicles[{i}]")
+
+
+def test_a_restarted_cpf_vehicle_waits_for_every_vehicle_then_keeps_d_s_from_their_points():
+    from agents.controller import Neighbour, Observation
+
+    scenario, cpf = _crossing_vehicle(1)
+    others = [v for v in scenario["vehicles"] if v["id"] != 1]
+    # every neighbour reports the same gamma as the consensus: all virtual points at the crossing
+    target = 0.5 * cpf.path.length
+    heard = {v["id"]: Neighbour(v["id"], 4.0, 4.0, target, 0.0, np.zeros(3), np.zeros(2))
+             for v in others}
+    first = dict(list(heard.items())[:1])
+    assert cpf.separated_resync(target, Observation(4.0, 0.02, 200, np.zeros(3), np.zeros(2),
+                                                    neighbours=first)) is None
+    g = cpf.separated_resync(target, Observation(4.0, 0.02, 200, np.zeros(3), np.zeros(2),
+                                                 neighbours=heard))
+    assert g is not None and g != target
+    d_s = cpf.gains.safety_distance
+    for v in others:
+        own = cpf.paths[v["id"]].point(target)
+        assert np.hypot(*(cpf.path.point(g) - own)) >= d_s
