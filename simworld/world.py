@@ -285,6 +285,10 @@ class World:
                 self.deadline.lockstep_timeouts += 1
                 self.node.wait_timeouts["commands"] += 1
                 self.failsafe.unresponsive |= self._live_agents() - set(self.cmds)
+            if not realtime:  # what is queued: with no live agent `_all_in` holds at once and
+                # the loop took nothing, so a restart's pause, its new token and its first
+                # Commands waited forever (a one-vehicle fleet then ran on without control)
+                self.node.drain()
             self.close_record(k, t)
             if k == self.ticks or stop.is_set():  # the last tick is answered (and
                 break  # logged) too, not integrated; a stop request is not a silent vehicle
