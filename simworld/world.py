@@ -60,7 +60,7 @@ STARTUP_TIMEOUT_S = 60.0
 PAUSED_CLOCK_S = 0.5  # wall period of the paused=True Clock while the fleet is paused
 CONTROL_ACTIONS = ("pause", "resume", "stop")
 # the wait at the end for the exact check of the substeps it has not reached yet; it trails the
-# fleet by `check_lag_max_s` (below 1 s measured on the road scenarios, docs/performance.md)
+# fleet by `check_lag_max_s` (0.1-8 s measured on the road scenarios, docs/performance.md)
 CHECK_FINISH_S = 60.0
 PROGRESS_S = 0.2  # wall period of the progress Clock for the launcher (a progress line)
 
