@@ -9,10 +9,11 @@ k dt, take the Commands that arrive by (k + 1) dt, hold the older one of a vehic
 After each tick's commands are in (lockstep) or its deadline passed (realtime) the world closes
 one TickRecord: the tick's Clock and every Command it received since the last record, as the
 original bytes, so the recorder and the supervisor get one message per tick, not one per
-vehicle. The record and the exact safety check of the substeps are put/done right after the
-next Clock went out (`bookkeeping`), while the agents compute (lockstep), or once the tick's
-commands are in (realtime: the agents' steps get the cores first); the tick does not wait for
-them. A progress Clock (no measurements) goes to the launcher at most every PROGRESS_S.
+vehicle. The record is put and the substeps are handed to the exact safety check (a child
+process, `simworld.check_worker`) right after the next Clock went out (`bookkeeping`), while
+the agents compute (lockstep), or once the tick's commands are in (realtime); the tick does not
+wait for the check. A progress Clock (no measurements) goes to the launcher at most every
+PROGRESS_S.
 
 The true state and its integration live in `simworld.state.TrueState`; the failsafe (hold a
 silent vehicle's last command for world.failsafe_hold_s of sim time, then stop; every start is
