@@ -8,7 +8,7 @@ Controllers are built by `agents.controllers.make_controller` from the resolved 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -88,3 +88,14 @@ class Controller(Protocol):
     resync: bool
 
     def step(self, obs: Observation) -> ControlOutput: ...
+
+
+@runtime_checkable
+class OwnResync(Protocol):
+    """A controller with its own restart rule (docs/faults.md, "Restarted agent"): the vehicle
+    loop calls `resync_gamma` instead of its default (the consensus for coordinated controllers,
+    the closest point of the own path otherwise). `consensus` is the neighbours' consensus
+    gamma for coordinated controllers (never None then), None otherwise. Returns the gamma to
+    start from, or None to hold still and retry at the next step."""
+
+    def resync_gamma(self, obs: Observation, consensus: float | None) -> float | None: ...

@@ -20,7 +20,14 @@ from typing import Any
 
 import numpy as np
 
-from agents.controller import ControlOutput, Neighbour, Observation, QPReport, TargetReport
+from agents.controller import (
+    ControlOutput,
+    Neighbour,
+    Observation,
+    OwnResync,
+    QPReport,
+    TargetReport,
+)
 from agents.controllers import make_controller
 from agents.gates import LockstepGates
 from agents.links import LinkEmulation
@@ -255,17 +262,22 @@ class Agent:
         self.emit(msg, out)
 
     def resync(self, obs: Observation) -> bool:
-        """Re-initialise a restarted agent's gamma: the neighbours' consensus (coordinated
-        controllers, once one is heard; cpf: the nearest gamma to it whose virtual point keeps
-        D_s from the neighbours') or the closest point of its own finite path. True once done
-        (or when neither applies: it keeps gamma0)."""
+        """Re-initialise a restarted agent's gamma: the controller's own rule (`OwnResync`:
+        cpf keeps D_s from the neighbours' virtual points, the safety filter resumes its route),
+        else the neighbours' consensus (coordinated controllers, once one is heard) or the
+        closest point of its own finite path. True once done (or when none applies: it keeps
+        gamma0)."""
+        consensus = None
         if self.controller.coordinated:
-            gamma = consensus_gamma(self.neighbours.values(), obs.t)
-            separate = getattr(self.controller, "separated_resync", None)  # cpf: keep D_s
-            if gamma is not None and separate is not None:
-                gamma = separate(gamma, obs)
+            consensus = consensus_gamma(self.neighbours.values(), obs.t)
+            if consensus is None:
+                return False
+        if isinstance(self.controller, OwnResync):
+            gamma = self.controller.resync_gamma(obs, consensus)
             if gamma is None:
                 return False
+        elif consensus is not None:
+            gamma = consensus
         else:
             path = getattr(self.controller, "path", None)
             length = float(getattr(path, "length", math.inf))

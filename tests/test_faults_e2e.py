@@ -78,18 +78,23 @@ def test_recording_survives_the_recorder_crash(fault_run):
     assert len(times) > 0.5 * 301
 
 
-def test_a_one_vehicle_fleet_pauses_for_its_restarted_agent_and_takes_it_back(tmp_path):
+def test_a_one_vehicle_fleet_pauses_for_its_restarted_agent_and_it_resumes_its_route(tmp_path):
     """With its only agent dead the lockstep world has no Command to wait for, and still
     handles what comes in: the launcher's pause (sim time waits while the agent boots), the
     new token and the new agent's Commands. Before, none of them was handled: in a
     vessel_obstacles_sea campaign the world ran 47 s of sim time while the agent booted and
-    dropped every Command of the new agent."""
-    run = run_fleet(tmp_path / "run", "vessel_obstacles", "--duration", "20", "--seed", "1",
-                    "--fault", 'kind="kill", process="agent-1", at=5, restart_after=1')
+    dropped every Command of the new agent. Killed between goal 0 (reached at about 80 s) and
+    goal 1 (about 126 s), the restarted vessel heads on for goal 1; before, it restarted at
+    goal 0 again and its count ended at 0 of 3."""
+    run = run_fleet(tmp_path / "run", "vessel_obstacles", "--duration", "140", "--seed", "1",
+                    "--fault", 'kind="kill", process="agent-1", at=90, restart_after=1')
     assert run.proc.returncode == 0, run.proc.stderr
     (restart,) = [r for r in run.summary["restarts"] if r["process"] == "agent-1"]
-    assert 6.0 <= restart["t"] < 6.15
+    assert 91.0 <= restart["t"] < 91.15
     assert restart["rejoin_time_s"] is not None and 0 < restart["rejoin_time_s"] <= 2.0
     world = json.loads((run.run_dir / "stats" / "world.json").read_text())
     assert world["inbox_dropped"].get("cmd", 0) == 0
     assert world["left_at_stop"].get("control", 0) == 0
+    goals = run.summary["goals"]
+    assert goals["reached"] == 2, goals
+    assert len(goals["times_s"]["1"]) == 2 and goals["times_s"]["1"][1] > restart["t"]

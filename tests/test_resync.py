@@ -5,7 +5,12 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from shoal.control.resync import closest_gamma, consensus_gamma, separated_gamma
+from shoal.control.resync import (
+    closest_gamma,
+    consensus_gamma,
+    route_goal_index,
+    separated_gamma,
+)
 from shoal.geometry.paths import BSplinePath, Line
 
 
@@ -66,12 +71,44 @@ def test_a_restarted_cpf_vehicle_waits_for_every_vehicle_then_keeps_d_s_from_the
     heard = {v["id"]: Neighbour(v["id"], 4.0, 4.0, target, 0.0, np.zeros(3), np.zeros(2))
              for v in others}
     first = dict(list(heard.items())[:1])
-    assert cpf.separated_resync(target, Observation(4.0, 0.02, 200, np.zeros(3), np.zeros(2),
-                                                    neighbours=first)) is None
-    g = cpf.separated_resync(target, Observation(4.0, 0.02, 200, np.zeros(3), np.zeros(2),
-                                                 neighbours=heard))
+    assert cpf.resync_gamma(Observation(4.0, 0.02, 200, np.zeros(3), np.zeros(2),
+                                        neighbours=first), target) is None
+    g = cpf.resync_gamma(Observation(4.0, 0.02, 200, np.zeros(3), np.zeros(2),
+                                     neighbours=heard), target)
     assert g is not None and g != target
     d_s = cpf.gains.safety_distance
     for v in others:
         own = cpf.paths[v["id"]].point(target)
         assert np.hypot(*(cpf.path.point(g) - own)) >= d_s
+
+
+def test_the_goal_headed_to_is_the_one_of_the_nearest_route_segment():
+    """Against brute force: the nearest of many points sampled on each segment."""
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        route = rng.uniform(-50, 50, size=(int(rng.integers(2, 6)), 2))
+        p = rng.uniform(-60, 60, size=2)
+        t = np.linspace(0.0, 1.0, 20_001)[:, None]
+        ends = zip(route[:-1], route[1:], strict=True)
+        gaps = [np.hypot(*(a + t * (b - a) - p).T).min() for a, b in ends]
+        spacing = np.hypot(*np.diff(route, axis=0).T).max() / 20_000
+        k = route_goal_index(route, p)
+        assert gaps[k] <= min(gaps) + spacing / 2  # a sampled gap is off by <= spacing / 2
+
+
+def test_a_restarted_vessel_resumes_its_route_instead_of_driving_back_to_goal_0():
+    from agents.controller import Observation, OwnResync
+    from agents.controllers import make_controller
+    from shoal.scenario import load
+    from tests.fleet import SCENARIOS
+
+    scenario = load(SCENARIOS / "vessel_obstacles.toml")
+    vessel = make_controller(scenario["vehicles"][0], scenario, "vehicles[0]")
+    assert isinstance(vessel, OwnResync)
+    goals = np.asarray(scenario["vehicles"][0]["goals"], float)
+    # killed on the way from goal 0 to goal 1: it heads for goal 1, from where it is
+    pose = np.array([*(0.5 * (goals[0] + goals[1]) + [1.0, 0.0]), np.pi / 2])
+    assert vessel.resync_gamma(Observation(90.0, 0.1, 900, pose, np.zeros(2)), None) == 0.0
+    assert vessel.goal_index == 1
+    assert vessel.path.point(vessel.path.length) == pytest.approx(goals[1], abs=1e-6)
+    assert np.hypot(*(vessel.path.point(0.0) - pose[:2])) <= 1.0  # p_eps, eps_x ahead

@@ -148,17 +148,17 @@ class CooperativePathFollowing:
             est.extra_distance = reach_radius(age, self.speed_limit)
         return est, gamma
 
-    def separated_resync(self, target: float, obs: Observation) -> float | None:
-        """A restarted vehicle's gamma (agents/process.py `resync`): the one closest to the
-        consensus `target` whose virtual point keeps D_s from every neighbour's virtual point
-        (dead-reckoned to now), `separated_gamma`. None (hold and retry) until every vehicle
+    def resync_gamma(self, obs: Observation, consensus: float | None) -> float | None:
+        """A restarted vehicle's gamma (`OwnResync`): the one closest to the consensus whose
+        virtual point keeps D_s from every neighbour's virtual point (dead-reckoned to now),
+        `separated_gamma`. None (hold and retry) until every vehicle
         of the scenario has been heard (a neighbour not heard yet could be anywhere on its
         path), or when no such gamma is found."""
         if set(self.paths) - {self.id} - set(obs.neighbours):
             return None
         points = [est.x_d for n in obs.neighbours.values()
                   if (est := self._estimate(n, obs.t)[0]) is not None]
-        return separated_gamma(self.path, target, points, self.gains.safety_distance,
+        return separated_gamma(self.path, float(consensus), points, self.gains.safety_distance,
                                float(getattr(self.path, "length", math.inf)))
 
     def _update_overtake(self, outer: CpfSolution, priorities: dict[int, int],

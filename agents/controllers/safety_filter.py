@@ -9,7 +9,9 @@ the look-ahead point q = p_eps + tau R Delta_eps nu out, which is within tau V o
 obstacle's row uses the sampled-data margin m = T L2 / (2 beta) of its grown ellipse
 (`robust_obstacle_l2`), computed when the obstacle is fitted. On every new obstacle id, and on
 reaching a goal, the planner draws a new B-spline from p_eps to the current goal (around the
-grown ellipses) and gamma is reset to 0. After the last goal the vessel stops.
+grown ellipses) and gamma is reset to 0. After the last goal the vessel stops. A restarted
+vessel resumes its route: the goal of the route segment (start -> goal_0 -> ...) nearest to
+it (`route_goal_index`), planned from where it is.
 Config keys: docs/safety.md.
 """
 
@@ -25,6 +27,7 @@ from agents.params import from_scenario, non_negative, positive, read_params, sp
 from shoal.control.cbf import BarrierRow, safety_filter
 from shoal.control.pf import offset_point, path_variable_rate, pf_error, pf_law
 from shoal.control.planner import inflate, plan_path
+from shoal.control.resync import route_goal_index
 from shoal.control.robust_cbf import SeaBounds, lag_reach, robust_obstacle_l2, robust_obstacle_row
 from shoal.control.sampled_margin import sampled_margin
 from shoal.errors import ScenarioError
@@ -114,6 +117,7 @@ class SafetyFilter:
         self.obstacles: dict[int, Ellipse] = {}
         self.margins: dict[int, float] = {}  # per obstacle: m = T L2 / (2 beta)
         start = np.asarray(vehicle["start"], float)
+        self.route = np.vstack([offset_point(start, self.eps), *self.goals])
         self.path = self._plan(offset_point(start, self.eps))
         self.gamma = 0.0
         self.replans = 0
@@ -131,6 +135,16 @@ class SafetyFilter:
         l2 = robust_obstacle_l2(self.period, self.v_abs, float(self.u_max[0] - self.u_min[0]),
                                 self.omega_abs, float(self.eps[0]), float(min(e.axes)), self.sea)
         return e, sampled_margin(self.period, self.beta, l2)
+
+    def resync_gamma(self, obs: Observation, consensus: float | None) -> float | None:
+        """A restarted vessel (`OwnResync`): fit the obstacles known now, head for the goal of
+        the nearest route segment and plan to it from p_eps; gamma 0 on that path."""
+        p_eps = offset_point(np.asarray(obs.pose, float), self.eps)
+        for oid, corners in obs.obstacles.items():
+            self.obstacles[oid], self.margins[oid] = self._fit(corners)
+        self.goal_index = route_goal_index(self.route, p_eps)
+        self.path = self._plan(p_eps)
+        return 0.0
 
     def _rows(self, pose: np.ndarray, vel: np.ndarray) -> list[BarrierRow]:
         """(4.3)-(4.5) at the look-ahead point, tightened (robust_cbf.robust_obstacle_row)."""

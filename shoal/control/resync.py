@@ -8,7 +8,11 @@ A restarted agent has lost its gamma. Two pure rules:
 - `separated_gamma`: for CPF, the gamma closest to that consensus whose virtual point keeps the
   safety distance from every neighbour's virtual point, so the outer barrier (4.28) holds from
   the first step (the consensus alone put a restarted vehicle's virtual point 0.13 m from a
-  neighbour's at a crossing: at equal gammas every virtual point is at the crossing).
+  neighbour's at a crossing: at equal gammas every virtual point is at the crossing);
+- `route_goal_index`: for a goal-seeking controller (the vessel safety filter), the goal it was
+  heading to, read from where it stands on its route start -> goal_0 -> goal_1 ... (its planned
+  B-spline runs to one goal only, so the closest point of that path would send a vessel that had
+  passed goal_0 back to it).
 """
 
 from __future__ import annotations
@@ -60,3 +64,15 @@ def consensus_gamma(neighbours: Iterable[Any], t: float) -> float | None:
     .gamma_dot, .t); None without neighbours."""
     vals = [float(n.gamma) + float(n.gamma_dot) * max(0.0, t - float(n.t)) for n in neighbours]
     return float(np.mean(vals)) if vals else None
+
+
+def route_goal_index(route: np.ndarray, position: np.ndarray) -> int:
+    """k such that the segment route[k] -> route[k + 1] is the one nearest to `position`
+    (the first on a tie): the index of the goal being headed to when route = [start, goal_0,
+    goal_1, ...]. Exact point-to-segment distances (a clipped projection per segment)."""
+    route, p = np.asarray(route, float)[:, :2], np.asarray(position, float)[:2]
+    a, d = route[:-1], np.diff(route, axis=0)
+    length2 = np.maximum((d ** 2).sum(axis=1), 1e-300)
+    s = np.clip(((p - a) * d).sum(axis=1) / length2, 0.0, 1.0)
+    gap = np.hypot(*(a + s[:, None] * d - p).T)
+    return int(np.argmin(gap))
