@@ -208,6 +208,13 @@ class World:
                                            payloads=self.record_payloads)
             self.record_keys, self.record_payloads = [], []
 
+    def step_world(self, k: int, t: float) -> None:
+        """Close tick k: its record, its commands (failsafe for the missing), one period."""
+        self.close_record(k, t)
+        self.apply_commands(t)
+        self.tick = -1
+        self.integrate(t)
+
     def apply_commands(self, t: float) -> None:
         self.deadline.applied(self.tick, np.array([vid in self.cmds for vid in self.ids]))
         for vid in self.failsafe.apply(self.cmds, self.state.u, t):
@@ -274,12 +281,18 @@ class World:
                 self.bookkeeping()
             if k == self.ticks and realtime:
                 break
+            integrated = False
             if realtime:  # take the commands that arrive by the tick's wall deadline, also
                 # those still queued when the world itself is behind (they were in time);
                 # the bookkeeping waits until they are in: the agents' steps come first
                 self.tick_deadline = wall0 + (k + 1) * self.dt
-                run_until(self._all_in, max(0.0, self.tick_deadline - time.monotonic()))
+                early = run_until(self._all_in,
+                                  max(0.0, self.tick_deadline - time.monotonic()))
                 self.bookkeeping()
+                if early and not stop.is_set():  # every live vehicle answered: the next
+                    # state now, so that it goes out on schedule, not a step's work later
+                    self.step_world(k, t)
+                    integrated = True
                 run_until(lambda: False, max(0.0, self.tick_deadline - time.monotonic()))
                 self.node.drain()
             elif not run_until(self._all_in, timeout) and not stop.is_set():
@@ -290,12 +303,14 @@ class World:
                 # the loop took nothing, so a restart's pause, its new token and its first
                 # Commands waited forever (a one-vehicle fleet then ran on without control)
                 self.node.drain()
-            self.close_record(k, t)
+            if integrated:
+                if stop.is_set():
+                    break
+                continue
             if k == self.ticks or stop.is_set():  # the last tick is answered (and
-                break  # logged) too, not integrated; a stop request is not a silent vehicle
-            self.apply_commands(t)
-            self.tick = -1
-            self.integrate(t)
+                self.close_record(k, t)  # logged) too, not integrated; a stop request is
+                break  # not a silent vehicle
+            self.step_world(k, t)
         self.loop_wall_s = time.monotonic() - wall0
         t_end = min(k, self.ticks) * self.dt
         self.publish_clock(Clock(tick=max(self.tick, 0), t=t_end, dt=self.dt, final=True))
@@ -305,7 +320,10 @@ class World:
     def hold(self, k: int) -> float:
         """While paused: re-publish the last Clock with paused=True every PAUSED_CLOCK_S (wall),
         so the ground station and the recording show the clock holding. Returns the wall time
-        held, which realtime mode adds to its schedule (no catch-up burst after a resume)."""
+        held, which realtime mode adds to its schedule (no catch-up burst after a resume);
+        0 when not paused (the call's own microseconds would otherwise shift the schedule)."""
+        if not self.paused:
+            return 0.0
         held0 = time.monotonic()
         last = max(k - 1, 0)
         while self.paused and not self.node.stop.is_set():
