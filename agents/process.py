@@ -355,7 +355,7 @@ def subscribe(node: Node, agent: Agent) -> None:
     """Every subscription of a vehicle process; the handlers run on the main loop."""
     keys = node.keys
     for source in ["*"] if agent.path_sources is None else sorted(agent.path_sources):
-        node.subscribe(keys.path(source), PathInfo, agent.on_path)
+        node.subscribe(keys.path(source), PathInfo, agent.on_path, remote_only=True)
     node.subscribe(keys.priorities, Priorities, agent.on_priorities)
     node.subscribe(keys.clock, Clock, agent.on_clock)
     node.watch_alive(keys.alive("world", 0), agent.on_world_alive)

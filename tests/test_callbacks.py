@@ -57,7 +57,7 @@ def spy(monkeypatch):
         return wrapper
 
     monkeypatch.setattr(ZenohBus, "subscribe",
-                        lambda self, k, cb: subscribe(self, k, timed(cb, "samples")))
+                        lambda self, k, cb, **kw: subscribe(self, k, timed(cb, "samples"), **kw))
     monkeypatch.setattr(ZenohBus, "watch_alive", lambda self, k, cb: watch(self, k, timed(cb)))
 
     def spied_publish(self, key, payload):
@@ -111,7 +111,7 @@ def test_callbacks_hand_over_while_the_loop_is_held(tmp_path, spy, role):
     node = make_node(tmp_path, role, 1 if role == "agent" else 0, port)
     subscribed: list[str] = []
     original = node.bus.subscribe
-    node.bus.subscribe = lambda k, cb: (subscribed.append(k), original(k, cb))[1]
+    node.bus.subscribe = lambda k, cb, **kw: (subscribed.append(k), original(k, cb, **kw))[1]
     if role == "agent":
         obj = agent_process.Agent(node, 1)
         agent_process.subscribe(node, obj)

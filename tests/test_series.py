@@ -45,14 +45,16 @@ def expected(rows_: list[dict]) -> dict[str, np.ndarray]:
 
 
 @pytest.mark.parametrize("spill", [False, True])
-def test_arrays_are_the_rows_appended(tmp_path: Path, spill: bool) -> None:
+@pytest.mark.parametrize("phase", [0, 97])
+def test_arrays_are_the_rows_appended(tmp_path: Path, spill: bool, phase: int) -> None:
     data = rows(1300, np.random.default_rng(0))
-    log = SeriesLog(tmp_path / "chunks" if spill else None, chunk_rows=256)
+    log = SeriesLog(tmp_path / "chunks" if spill else None, chunk_rows=256, phase=phase)
     for r in data:
         log.append(**r)
+    first = 256 - phase  # rows of the first chunk
     if spill:  # the full chunks are on disk, the rest still rows
-        assert len(list((tmp_path / "chunks").glob("*.npy"))) == 1300 // 256
-    assert len(log.rows) == 1300 % 256
+        assert len(list((tmp_path / "chunks").glob("*.npy"))) == 1 + (1300 - first) // 256
+    assert len(log.rows) == (1300 - first) % 256
     got, want = log.arrays(), expected(data)
     assert list(got) == list(want)
     for key in want:
@@ -78,3 +80,21 @@ def test_a_key_that_never_has_a_value_is_nan_throughout() -> None:
         log.append(t=float(k), rho=None)
     assert np.isnan(log.arrays()["rho"]).all() and len(log.arrays()["rho"]) == 5
     assert SeriesLog().arrays() == {}
+
+
+def test_the_processes_of_a_fleet_seal_their_chunks_at_different_ticks() -> None:
+    """A fleet ticks together: equal chunks made every agent seal at the same tick (the
+    realtime road's late ticks 767-772, 1023-1024, ...). Each ident gets its own phase."""
+    from shoal.runtime.series import CHUNK_ROWS, SEAL_STRIDE
+
+    seals = {}
+    for ident in range(51):  # the world (0) and 50 agents
+        log = SeriesLog(phase=ident * SEAL_STRIDE)
+        seals[ident] = []
+        for k in range(2 * CHUNK_ROWS):
+            log.append(t=float(k))
+            if len(log.rows) == 0:
+                seals[ident].append(k)
+        assert len(log.arrays()["t"]) == 2 * CHUNK_ROWS
+    firsts = [ticks[0] for ticks in seals.values()]
+    assert len(set(firsts)) == len(firsts)

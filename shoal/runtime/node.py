@@ -48,7 +48,7 @@ import numpy as np
 from proto import DecodeError, Keys, Message, decode, encode, key_class
 from shoal import scenario as scenario_mod
 from shoal.runtime.inbox import take
-from shoal.runtime.series import SeriesLog
+from shoal.runtime.series import SEAL_STRIDE, SeriesLog
 from shoal.runtime.transport import ZenohBus, add_zenoh_arguments, options_from_args
 
 INCARNATION_ENV = "SHOAL_INCARNATION"  # set by the launcher: 1, 2, ... for restarts
@@ -236,10 +236,11 @@ class Node:
 
     def subscribe(self, key_expr: str, expected: type[Message] | None,
                   handler: Callable[[str, Any], None], max_bytes: int = MAX_PAYLOAD,
-                  cap: int = INBOX_CAP) -> None:
+                  cap: int = INBOX_CAP, remote_only: bool = False) -> None:
         """handler(key, msg) on the main loop for each valid message on key_expr; at most
-        `cap` of them queued."""
-        self.bus.subscribe(key_expr, self._intake(key_expr, expected, handler, max_bytes, cap))
+        `cap` of them queued; with `remote_only` not this process's own puts."""
+        self.bus.subscribe(key_expr, self._intake(key_expr, expected, handler, max_bytes, cap),
+                           remote_only=remote_only)
 
     def subscribe_raw(self, key_expr: str, handler: Callable[[str, bytes], None]) -> None:
         """handler(key, payload) on the main loop, undecoded (the recorder: it keeps every
@@ -411,10 +412,10 @@ class Node:
     def series_log(self) -> SeriesLog:
         """This process's per-tick series; with a RUN_DIR its full chunks go to
         `series/.<name>.chunks/` until `write_outputs` joins them (a SIGKILLed process
-        leaves them there)."""
+        leaves them there). Each ident seals at its own tick (`SEAL_STRIDE`)."""
         spill = None if self.run_dir is None \
             else self.run_dir / "series" / f".{self.out_name}.chunks"
-        return SeriesLog(spill)
+        return SeriesLog(spill, phase=self.ident * SEAL_STRIDE)
 
     def close(self) -> None:
         self.bus.close()

@@ -19,6 +19,12 @@ import numpy as np
 # columns and writing them takes about 1 ms on the main loop, after the tick's command went
 # out (docs/performance.md "Soak")
 CHUNK_ROWS = 256
+# A fleet's processes tick together, so with equal chunks every agent (and the world) sealed
+# at the same tick: in realtime road_3way_6 the ticks 767-772, 1023-1024, 1280 and 1535-1541
+# were late for most vehicles at once (about a third of one run's late commands). Each process
+# seals at its own phase instead: the first chunk is (ident x SEAL_STRIDE) mod CHUNK_ROWS rows
+# shorter; 97 is odd, so idents 0..255 get 256 distinct phases (docs/performance.md "Realtime").
+SEAL_STRIDE = 97
 
 Kind = tuple[str, int]  # ("num", 0), ("str", 0) or ("vec", width)
 
@@ -53,17 +59,21 @@ def _missing(kind: Kind, n: int) -> np.ndarray:
 
 class SeriesLog:
     """Append-only per-tick records, one array per key at exit; `spill_dir`: where full
-    chunks go (None: they stay in memory, as numpy columns)."""
+    chunks go (None: they stay in memory, as numpy columns); `phase`: the first chunk is
+    `phase` rows shorter (mod `chunk_rows`), so that processes seal at different ticks."""
 
-    def __init__(self, spill_dir: Path | None = None, chunk_rows: int = CHUNK_ROWS) -> None:
+    def __init__(self, spill_dir: Path | None = None, chunk_rows: int = CHUNK_ROWS,
+                 phase: int = 0) -> None:
         self.spill_dir, self.chunk_rows = spill_dir, chunk_rows
+        self.seal_at = chunk_rows - phase % chunk_rows  # rows of the first chunk
         self.rows: list[dict[str, Any]] = []
         self.keys: dict[str, Kind | None] = {}  # every key in order of first appearance
         self.chunks: list[tuple[int, dict[str, np.ndarray] | Path]] = []  # (rows, columns)
 
     def append(self, **row: Any) -> None:
         self.rows.append(row)
-        if len(self.rows) >= self.chunk_rows:
+        if len(self.rows) >= self.seal_at:
+            self.seal_at = self.chunk_rows
             self._seal()
 
     def _seal(self) -> None:

@@ -161,7 +161,8 @@ def free_port() -> int:
 class Bus(Protocol):
     def publish(self, key: str, payload: bytes) -> None: ...
     def declare(self, key: str) -> Any: ...
-    def subscribe(self, key_expr: str, callback: Callback) -> Any: ...
+    def subscribe(self, key_expr: str, callback: Callback, remote_only: bool = False
+                  ) -> Any: ...
     def token(self, key: str) -> Any: ...
     def watch_alive(self, key_expr: str, callback: Callable[[str, bool], None]) -> Any: ...
     def connected(self) -> bool: ...
@@ -199,16 +200,20 @@ class ZenohBus:
                     key, congestion_control=cc, express=True)
             return pub
 
-    def subscribe(self, key_expr: str, callback: Callback) -> Any:
+    def subscribe(self, key_expr: str, callback: Callback, remote_only: bool = False) -> Any:
         """callback(key, payload) on Zenoh's network thread (`indirect=False`: no extra Python
         thread per subscription). It must return at once: hand the payload over, nothing else
-        (zenoh-python: callbacks must neither block nor call Zenoh)."""
+        (zenoh-python: callbacks must neither block nor call Zenoh). `remote_only`: not this
+        session's own puts (an agent's PathInfo wildcard would otherwise deliver its own
+        PathInfo every tick, one decode in seven for a six-vehicle road)."""
 
         def _cb(sample: zenoh.Sample) -> None:
             callback(str(sample.key_expr), sample.payload.to_bytes())
 
+        origin = zenoh.Locality.REMOTE if remote_only else None
         sub = self.session.declare_subscriber(key_expr,
-                                              zenoh.handlers.Callback(_cb, indirect=False))
+                                              zenoh.handlers.Callback(_cb, indirect=False),
+                                              allowed_origin=origin)
         self._keep.append(sub)
         return sub
 
@@ -275,7 +280,8 @@ class MemoryBus:
             if _matches(expr, key):
                 cb(key, payload)
 
-    def subscribe(self, key_expr: str, callback: Callback) -> Any:
+    def subscribe(self, key_expr: str, callback: Callback, remote_only: bool = False) -> Any:
+        # one bus for the whole test: there is no other session, `remote_only` changes nothing
         self._subs.append((key_expr, callback))
         return (key_expr, callback)
 
