@@ -4,7 +4,9 @@ Lockstep (default): publish the Clock of tick k (every vehicle's measured state,
 reports due, the detections), wait until every live agent has published its Command for tick k
 (at most run.lockstep_timeout wall seconds), apply the failsafe to the silent ones, integrate
 one control period with RK4 at the physics rate, repeat. Realtime: publish tick k at wall time
-k dt, take the Commands that arrive by (k + 1) dt, hold the older one of a vehicle that missed.
+k dt, take the Commands that arrive by (k + 1) dt, hold the older one of a vehicle that missed;
+once every live vehicle has answered, integrate at once (the next state is then ready and
+goes out at (k + 1) dt, not a period's integration later).
 
 After each tick's commands are in (lockstep) or its deadline passed (realtime) the world closes
 one TickRecord: the tick's Clock and every Command it received since the last record, as the
