@@ -31,6 +31,7 @@ from agents.controller import (
 from agents.controllers import make_controller
 from agents.gates import LockstepGates
 from agents.links import LinkEmulation
+from agents.warmup import warm_up
 from proto import (
     Clock,
     Command,
@@ -81,6 +82,7 @@ class Agent:
         self.pose = np.array(self.vehicle["start"], float)
         self.state: VehicleState | None = None  # the pending tick, not yet answered
         self.recorder_up = False
+        self.warm_up_ms: float | None = None  # agents.warmup, before the first tick
         # the neighbours whose PathInfo the controller uses (None: all)
         self.path_sources: set[int] | None = getattr(self.controller, "path_sources", None)
         self.gates = LockstepGates(vid, [v["id"] for v in sc["vehicles"]], self.dt,
@@ -348,7 +350,8 @@ class Agent:
 
     def outputs(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         return self.log.arrays(), {"links": self.links.counters(),
-                                   "supervisor_lost_s": self.supervisor_lost_s}
+                                   "supervisor_lost_s": self.supervisor_lost_s,
+                                   "warm_up_ms": self.warm_up_ms}
 
 
 def subscribe(node: Node, agent: Agent) -> None:
@@ -368,6 +371,7 @@ def subscribe(node: Node, agent: Agent) -> None:
 
 def main(node: Node, vid: int) -> int:
     agent = Agent(node, vid)
+    agent.warm_up_ms = warm_up(agent.controller, node.scenario, vid)  # before the first tick
     subscribe(node, agent)
     if not node.run_until(lambda: agent.recorder_up, PEERS_WAIT_S) and not node.stop.is_set():
         node.wait_timeouts["recorder"] += 1  # announce anyway: the world decides
