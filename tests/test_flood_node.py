@@ -59,7 +59,7 @@ def test_a_full_subscription_drops_and_every_arrival_is_counted_once(tmp_path):
     node = make_node(tmp_path)
     try:
         callbacks = {}
-        node.bus.subscribe = lambda expr, cb: callbacks.setdefault(expr, cb)  # no network
+        node.bus.subscribe = lambda expr, cb, **kw: callbacks.setdefault(expr, cb)  # no network
         used: list[int] = []
         node.subscribe(node.keys.cmd("*"), Command, lambda key, msg: used.append(msg.tick))
         cmd_cb = callbacks[node.keys.cmd("*")]  # one subscription of the default cap
@@ -155,7 +155,7 @@ def test_a_drain_that_is_done_takes_only_what_is_queued(tmp_path):
     node = make_node(tmp_path)
     try:
         callbacks = {}
-        node.bus.subscribe = lambda expr, cb: callbacks.setdefault(expr, cb)
+        node.bus.subscribe = lambda expr, cb, **kw: callbacks.setdefault(expr, cb)
         node.subscribe(node.keys.cmd("*"), Command, lambda key, msg: None)
         cb = callbacks[node.keys.cmd("*")]
         payload = encode(Command(id=1, tick=1, u=[0.0, 0.0]))
@@ -184,7 +184,7 @@ def test_a_flood_on_one_vehicles_cmd_key_never_drops_anothers_commands(tmp_path)
     node = make_node(tmp_path)
     try:
         callbacks = {}
-        node.bus.subscribe = lambda expr, cb: callbacks.setdefault(expr, cb)  # no network
+        node.bus.subscribe = lambda expr, cb, **kw: callbacks.setdefault(expr, cb)  # no network
         world = world_process.World(node, [])
         world_process.subscribe(node, world)
         ids = [v["id"] for v in node.scenario["vehicles"]]
