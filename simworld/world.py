@@ -8,12 +8,13 @@ k dt, take the Commands that arrive by (k + 1) dt, hold the older one of a vehic
 once every live vehicle has answered, integrate at once (the next state is then ready and
 goes out at (k + 1) dt, not a period's integration later).
 
-After each tick's commands are in (lockstep) or its deadline passed (realtime) the world closes
-one TickRecord: the tick's Clock and every Command it received since the last record, as the
-original bytes, so the recorder and the supervisor get one message per tick, not one per
-vehicle. The record is put and the substeps are handed to the exact safety check (a child
-process, `simworld.check_worker`) right after the next Clock went out (`bookkeeping`), while
-the agents compute (lockstep), or once the tick's commands are in (realtime); the tick does not
+After each tick's commands are in (lockstep; realtime: all of them, else at the deadline) the
+world closes one TickRecord: the tick's Clock and every Command it received since the last
+record, as the original bytes, so the recorder and the supervisor get one message per tick,
+not one per vehicle. The record is put and the substeps are handed to the exact safety check
+(a child process, `simworld.check_worker`) right after the next Clock went out
+(`bookkeeping`), while the agents compute (lockstep), or once the tick's commands are in
+(realtime); the tick does not
 wait for the check. A progress Clock (no measurements) goes to the launcher at most every
 PROGRESS_S.
 

@@ -23,7 +23,8 @@ CHUNK_ROWS = 256
 # at the same tick: in realtime road_3way_6 the ticks 767-772, 1023-1024, 1280 and 1535-1541
 # were late for most vehicles at once (about a third of one run's late commands). Each process
 # seals at its own phase instead: the first chunk is (ident x SEAL_STRIDE) mod CHUNK_ROWS rows
-# shorter; 97 is odd, so idents 0..255 get 256 distinct phases (docs/performance.md "Realtime").
+# shorter; 97 is odd, so idents 0..255 get 256 distinct phases (docs/performance.md, "Which
+# ticks are late").
 SEAL_STRIDE = 97
 
 Kind = tuple[str, int]  # ("num", 0), ("str", 0) or ("vec", width)
