@@ -14,9 +14,8 @@ record, as the original bytes, so the recorder and the supervisor get one messag
 not one per vehicle. The record is put and the substeps are handed to the exact safety check
 (a child process, `simworld.check_worker`) right after the next Clock went out
 (`bookkeeping`), while the agents compute (lockstep), or once the tick's commands are in
-(realtime); the tick does not
-wait for the check. A progress Clock (no measurements) goes to the launcher at most every
-PROGRESS_S.
+(realtime); the tick does not wait for the check. A progress Clock (no measurements) goes
+to the launcher at most every PROGRESS_S.
 
 The true state and its integration live in `simworld.state.TrueState`; the failsafe (hold a
 silent vehicle's last command for world.failsafe_hold_s of sim time, then stop; every start is
