@@ -12,6 +12,9 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+# what a failing controller step raises; the vehicle loop turns it into the safe stop
+CONTROLLER_ERRORS = (ArithmeticError, ValueError, np.linalg.LinAlgError)
+
 
 @dataclass
 class Neighbour:

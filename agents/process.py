@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from agents.controller import (
+    CONTROLLER_ERRORS,
     ControlOutput,
     Neighbour,
     Observation,
@@ -300,7 +301,7 @@ class Agent:
             out = self.controller.step(obs)
             ok = np.all(np.isfinite(out.u)) and math.isfinite(out.gamma) \
                 and math.isfinite(out.gamma_dot)
-        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        except CONTROLLER_ERRORS as exc:
             self.node.publish(self.node.keys.events, Event(
                 t=obs.t, level="error", source=f"agent-{self.vid}",
                 text=f"controller failed: {type(exc).__name__}: {exc}; safe stop"))

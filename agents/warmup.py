@@ -17,9 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.controller import Controller, Neighbour, Observation
-
-WARM_ERRORS = (ArithmeticError, ValueError, np.linalg.LinAlgError)  # as the loop's safe_step
+from agents.controller import CONTROLLER_ERRORS, Controller, Neighbour, Observation
 
 
 def warm_up(controller: Controller, scenario: dict[str, Any], vid: int) -> float | None:
@@ -38,6 +36,6 @@ def warm_up(controller: Controller, scenario: dict[str, Any], vid: int) -> float
         for tick, neighbours in ((0, {}), (1, others)):
             trial.step(Observation(t=tick * dt, dt=dt, tick=tick, pose=pose.copy(),
                                    vel=np.zeros(2), neighbours=dict(neighbours)))
-    except WARM_ERRORS:
+    except CONTROLLER_ERRORS:
         return None
     return (time.perf_counter() - t0) * 1e3
