@@ -151,9 +151,9 @@ class CooperativePathFollowing:
     def resync_gamma(self, obs: Observation, consensus: float | None) -> float | None:
         """A restarted vehicle's gamma (`OwnResync`): the one closest to the consensus whose
         virtual point keeps D_s from every neighbour's virtual point (dead-reckoned to now),
-        `separated_gamma`. None (hold and retry) until every vehicle
-        of the scenario has been heard (a neighbour not heard yet could be anywhere on its
-        path), or when no such gamma is found."""
+        `separated_gamma`. None (hold and retry) until every vehicle of the scenario has been
+        heard (a neighbour not heard yet could be anywhere on its path), or when no such gamma
+        is found."""
         if set(self.paths) - {self.id} - set(obs.neighbours):
             return None
         points = [est.x_d for n in obs.neighbours.values()

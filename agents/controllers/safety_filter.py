@@ -117,8 +117,8 @@ class SafetyFilter:
         self.obstacles: dict[int, Ellipse] = {}
         self.margins: dict[int, float] = {}  # per obstacle: m = T L2 / (2 beta)
         start = np.asarray(vehicle["start"], float)
-        self.route = np.vstack([offset_point(start, self.eps), *self.goals])
-        self.path = self._plan(offset_point(start, self.eps))
+        self.route = np.vstack([offset_point(start, self.eps), *self.goals])  # from p_eps
+        self.path = self._plan(self.route[0])
         self.gamma = 0.0
         self.replans = 0
 

@@ -1,6 +1,6 @@
 """Re-initialising a restarted agent's path variable (docs/faults.md, "Restarted agent").
 
-A restarted agent has lost its gamma. Two pure rules:
+A restarted agent has lost its gamma. The pure rules:
 - `closest_gamma`: the closest point of its own path of finite length to where it is now
   (path following: it continues from where it stands instead of driving back to gamma0);
 - `consensus_gamma`: the mean of its neighbours' last gammas, each advanced by its gamma_dot to
