@@ -2,7 +2,9 @@
 vehicle solves tick k on its neighbours' PathInfo of tick k-1 (extrapolated by its age, as the
 agents do), integrators x += u dt, and Algorithm 1 runs on the reports of tick k-1; each agent
 receives the supervisor's new vector one or two ticks later (drawn from the seed), since the
-supervisor is not lockstepped with the agents."""
+supervisor is not lockstepped with the agents. The vehicle links lose PathInfo by the scenario's
+`network.loss` (shoal.net.links.LinkModel, seeded per link as in the fleet): an agent then
+keeps the last PathInfo it received from that neighbour, older than one tick."""
 
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ import numpy as np
 
 from agents.controller import ControlOutput, Neighbour, Observation
 from agents.controllers import make_controller
+from shoal.net.links import LinkModel, links_from_scenario
 from shoal.results.deadlock import crossing_order, detect_deadlock
 from shoal.scenario import load
 from supervisor.priority import consistency_graph, consistent_priorities
@@ -59,6 +62,10 @@ def run_lockstep(scenario: str, duration: float, seed: int = 0,
     x = {v["id"]: np.array(v["start"][:2], float) for v in scen["vehicles"]}
     held = {i: dict(desired) for i in ctrls}  # the vector each agent holds
     pending: list[tuple[int, int, dict[int, int]]] = []  # (tick due, agent, vector)
+    link_cfg = links_from_scenario(scen)
+    links = {(j, i): LinkModel(link_cfg, seed, f"vehicle{j}->vehicle{i}")
+             for i in ctrls for j in ctrls if i != j}
+    heard: dict[int, dict[int, Neighbour]] = {i: {} for i in ctrls}  # i's last PathInfo of j
     last: dict[int, ControlOutput] = {}
     reports: dict[int, set[int]] = {}
     series: dict[str, dict[int, list]] = {k: {i: [] for i in ctrls}
@@ -75,9 +82,12 @@ def run_lockstep(scenario: str, duration: float, seed: int = 0,
             held[i] = vec
         fresh: dict[int, ControlOutput] = {}
         for i in ctrls:
-            nbs = {j: Neighbour(j, t - dt, t, o.gamma, o.gamma_dot, np.array([*x[j], 0.0]) -
-                                np.array([*o.u, 0.0]) * dt, o.u, dict(o.path_extra))
-                   for j, o in last.items() if j != i}
+            for j, o in last.items():
+                if j != i and links[j, i].deliver(t - dt) is not None:
+                    heard[i][j] = Neighbour(j, t - dt, t, o.gamma, o.gamma_dot,
+                                            np.array([*x[j], 0.0]) - np.array([*o.u, 0.0]) * dt,
+                                            o.u, dict(o.path_extra))
+            nbs = dict(heard[i])
             obs = Observation(t, dt, tick, np.array([*x[i], 0.0]), np.zeros(2), nbs,
                               priorities=held[i] if gated else {})
             fresh[i] = ctrls[i].step(obs)

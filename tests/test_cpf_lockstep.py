@@ -23,7 +23,7 @@ STAR_SEEDS = (0, 1)  # the seed draws when each agent receives Algorithm 1's new
 
 def test_star_decided_at_once_keeps_d_s_and_everybody_passes() -> None:
     """cpf_star without a priority order inside the tick (every vehicle on the PathInfo of the
-    previous tick): with the shared pair rows no vehicle or virtual point comes inside D_s,
+    previous tick): with the half pair rows no vehicle or virtual point comes inside D_s,
     no QP falls back, all eight pass the centre and nothing deadlocks, for every seed."""
     for seed in STAR_SEEDS:
         run = run_lockstep("cpf_star.toml", 14.0, seed, ["network.priority_order=false"])
@@ -41,3 +41,27 @@ def test_star_decided_at_once_with_the_gated_rows_alone_comes_inside_d_s() -> No
                        ["network.priority_order=false", "controller.shared=false"])
     assert min(run.min_distance, run.min_virtual_distance) < run.safety_distance
     assert run.fallbacks > 0
+
+
+BURSTY_LOSS = 'network.loss={model="gilbert_elliott",rate=0.3,burst=5}'
+
+
+def test_star_under_bursty_loss_keeps_d_s_with_the_half_rows() -> None:
+    """30 % Gilbert-Elliott loss in bursts of 5 on every vehicle link: estimates are often
+    several ticks old, and differently old on the two sides of a pair. The half rows, whose
+    radii grow with each estimate's age, keep every vehicle and virtual point outside D_s
+    without a fallback, and all eight still pass the centre."""
+    for seed in (0, 3):
+        run = run_lockstep("cpf_star.toml", 30.0, seed, [BURSTY_LOSS])
+        assert run.min_distance >= run.safety_distance, seed
+        assert run.min_virtual_distance >= run.safety_distance, seed
+        assert run.fallbacks == 0, seed
+        assert sorted(run.order) == list(range(1, 9)), seed
+        assert not run.deadlock, seed
+
+
+def test_star_under_bursty_loss_with_the_shared_rows_comes_inside_d_s() -> None:
+    """The same loss with the shared rows (4.30s)/(4.27s), which need both vehicles of a pair
+    to hold the same one-tick-old numbers: a vehicle comes inside D_s."""
+    run = run_lockstep("cpf_star.toml", 14.0, 3, [BURSTY_LOSS, 'controller.pair_rows="shared"'])
+    assert min(run.min_distance, run.min_virtual_distance) < run.safety_distance

@@ -16,16 +16,18 @@ its on-time age: the PathInfo period or one control period, whichever is longer)
 last known position grown by its reach, sqrt(2) u_max age (plus the current), closing in at
 that speed: the one-sided row (4.27r) with u_hat_j = 0, du_j = sqrt(2) u_max, D_s + reach.
 
-Shared pair rows (docs/cpf.md, `shoal.control.cpf_shared`): with priorities, the gated QPs
-give a nominal rate and command, computed toward what the higher-priority neighbours announced
-they want (PathInfo extra free_rate, free_ux, free_uy); the applied ones are the closest that
-keep the shared rows (4.30s)/(4.27s) toward every neighbour heard on time, which hold D_s with
-every neighbour deciding at the same time on estimates one tick old. `shared = false` restores
-the gated QPs alone.
+Pair rows (docs/cpf.md, `shoal.control.cpf_shared`): with priorities, the gated QPs give a
+nominal rate and command, computed toward what the higher-priority neighbours announced they
+want (PathInfo extra free_rate, free_ux, free_uy); the applied ones are the closest that keep
+the pair rows toward every neighbour: the half rows (4.30h)/(4.27h) (`pair_rows = "half"`,
+default), which hold D_s with every vehicle deciding at the same time on estimates of any age
+(the age grows the radius the rows are robust to; the nominal QPs then dead-reckon every
+neighbour), or the shared rows (4.30s)/(4.27s) (`"shared"`), toward neighbours heard on time,
+which need estimates exactly one tick old. `shared = false` restores the gated QPs alone.
 
 Config ([controller] or the vehicle's params): v_d, p1, alpha1, beta1, p2, alpha2, beta2,
-theta_max, active_tol, reciprocal, stale_after, shared, pair_rate; [cpf] safety_distance (D_s,
-shared by the fleet); world.u_max bounds u.
+theta_max, active_tol, reciprocal, stale_after, shared, pair_rows, pair_rate; [cpf]
+safety_distance (D_s, shared by the fleet); world.u_max bounds u.
 """
 
 from __future__ import annotations
@@ -47,7 +49,7 @@ from shoal.control.cpf import (
     higher_priority,
     safe_pf_command,
 )
-from shoal.control.cpf_shared import shared_command, shared_rate
+from shoal.control.cpf_shared import half_command, half_rate, shared_command, shared_rate
 from shoal.control.resync import separated_gamma
 from shoal.control.stale import reach_radius
 from shoal.defaults import setting
@@ -56,7 +58,8 @@ from shoal.geometry.paths import Path, path_from_table
 from supervisor.priority import desired_priorities
 
 RELEASE_DISTANCE = 2.0  # x D_s: a trapped vehicle's swap ends this far from the other [ours]
-PAIR_RATE = 10.0  # 1/s, beta of the shared pair rows (4.30s)/(4.27s): docs/cpf.md [ours]
+PAIR_RATE = 10.0  # 1/s, beta of the pair rows (4.30h)/(4.27h), (4.30s)/(4.27s): docs/cpf.md [ours]
+PAIR_ROWS = ("half", "shared")
 
 
 @dataclass(frozen=True)
@@ -76,7 +79,8 @@ class CpfParams:
     accel_max: float = positive(CpfGains.accel_max)
     u_accel_max: float = positive(CpfGains.u_accel_max)
     stale_after: float | None = optional("positive")  # s; default: one PathInfo period
-    shared: bool = spec_field(True)  # shared pair rows (docs/cpf.md)
+    shared: bool = spec_field(True)  # pair rows filter the gated QPs' values (docs/cpf.md)
+    pair_rows: str = spec_field("half")  # "half" (4.30h)/(4.27h) or "shared" (4.30s)/(4.27s)
     pair_rate: float = positive(PAIR_RATE)
 
 
@@ -107,18 +111,30 @@ class CooperativePathFollowing:
         self.desired = desired_priorities(scenario)
         dt = 1.0 / float(scenario["run"]["control_rate"])
         path_rate = float(setting(scenario, "network.path_rate"))
-        # a neighbour is stale once its next PathInfo is overdue (docs/cpf.md)
-        self.stale_after = p.stale_after if p.stale_after is not None \
-            else max(1.0 / path_rate, dt) + 1e-6
+        self.gated = bool(scenario.get("priorities", True))
+        if p.pair_rows not in PAIR_ROWS:
+            raise ScenarioError(f"{key}.params.pair_rows",
+                                f"expected one of {', '.join(PAIR_ROWS)}, got {p.pair_rows!r}")
+        self.half = p.shared and self.gated and p.pair_rows == "half"
+        # a neighbour is stale once its next PathInfo is overdue (docs/cpf.md); with the half
+        # rows, which carry every estimate's age, the gated QPs only shape the nominal values
+        # and dead-reckon every neighbour (docs/cpf.md "Half pair rows")
+        if p.stale_after is not None:
+            self.stale_after = p.stale_after
+        else:
+            self.stale_after = math.inf if self.half else max(1.0 / path_rate, dt) + 1e-6
         # integrator: each axis saturates at u_max (p_dot = sat(u)), plus the current
         self.speed_limit = float(np.sqrt(2.0) * self.gains.u_max
                                  + np.hypot(*setting(scenario, "world.current")))
-        self.gated = bool(scenario.get("priorities", True))
         self.gamma = float(vehicle.get("gamma0", 0.0))
         self.overtaken: int | None = None  # neighbour this vehicle overtakes while trapped
         self.theta_prev: float | None = None  # last rate and command (rate bounds, 4.30r/4.27r)
         self.u_prev: np.ndarray | None = None
         self.shared, self.pair_rate = p.shared, p.pair_rate
+        if self.pair_rate * dt >= 1.0:
+            raise ScenarioError(f"{key}.params.pair_rate",
+                                f"pair_rate x control period = {self.pair_rate * dt:.3g} must be "
+                                "below 1 (docs/cpf.md)")
 
     def _estimate(self, n: Neighbour, t: float) -> tuple[NeighbourEstimate | None, float]:
         age = max(t - n.t, 0.0)
@@ -147,6 +163,29 @@ class CooperativePathFollowing:
             est.u_change = self.speed_limit
             est.extra_distance = reach_radius(age, self.speed_limit)
         return est, gamma
+
+    def _half_pair(self, n: Neighbour, t: float, dt: float
+                   ) -> tuple[NeighbourEstimate, float, float] | None:
+        """(estimate, r_d, r_x) for the half rows (docs/cpf.md "Half pair rows"): j's PathInfo
+        of tick k0 carries its position and virtual point at k0 and the command and rate it
+        holds over the next tick (A1), so one tick of dead reckoning is exact; each further
+        tick (lost or late PathInfo) moves its position by at most speed_limit dt and its
+        virtual point by at most theta_max |grad| dt (arc length), the radii r_x, r_d."""
+        if n.id not in self.paths:
+            return None
+        age = max(t - n.t, 0.0)
+        known = min(age, dt)
+        missing = max(0.0, age - dt - 1e-9)
+        path = self.paths[n.id]
+        gamma = n.gamma + n.gamma_dot * known
+        x_d, grad = path.point(gamma), path.tangent(gamma)
+        x = np.asarray(n.pose, float)[:2] + np.asarray(n.u, float)[:2] * known
+        theta_max = self.gains.theta_max
+        r_d = 0.0 if missing == 0 else missing * theta_max * float(np.hypot(*grad))
+        r_x = 0.0 if missing == 0 else missing * self.speed_limit
+        est = NeighbourEstimate(n.id, x, np.asarray(n.u, float)[:2], gamma,
+                                float(n.gamma_dot), x_d, grad)
+        return est, r_d, r_x
 
     def resync_gamma(self, obs: Observation, consensus: float | None) -> float | None:
         """A restarted vehicle's gamma (`OwnResync`): the one closest to the consensus whose
@@ -203,11 +242,18 @@ class CooperativePathFollowing:
             higher.discard(self.overtaken)
         kept = higher if self.gated else set(obs.neighbours)
         outer_nb, inner_nb, pairs, gammas, dists = [], [], [], [], []
+        half_d: list[tuple[NeighbourEstimate, float]] = []
+        half_x: list[tuple[NeighbourEstimate, float]] = []
         for j in sorted(obs.neighbours):
             nb = obs.neighbours[j]
             est, gamma_j = self._estimate(nb, obs.t)
             gammas.append(gamma_j)
             dists.append(math.hypot(x0 - float(nb.pose[0]), x1 - float(nb.pose[1])))
+            if self.half:
+                # (4.30h)/(4.27h) toward every neighbour, heard on time or not
+                if (hp := self._half_pair(nb, obs.t, obs.dt)) is not None:
+                    half_d.append((hp[0], hp[1]))
+                    half_x.append((hp[0], hp[2]))
             if est is None:
                 continue
             fresh = obs.t - nb.t <= self.stale_after
@@ -234,7 +280,26 @@ class CooperativePathFollowing:
         theta_free = float(outer.value)
         inner = None
         relaxed = {"nominal_relaxed": 0.0}
-        if pairs and self.theta_prev is not None and self.u_prev is not None:
+        if half_d:
+            # half pair rows (docs/cpf.md): each vehicle keeps its half of h_dot >= -beta h
+            # on estimates of any age; theta = 0 and u = 0 keep them, so they cannot conflict
+            half = half_rate(theta_free, x_d, grad, half_d, self.pair_rate,
+                             self.gains.safety_distance, self.gains.theta_max)
+            theta = float(half.value)
+            nominal = safe_pf_command(x, x_d, grad, theta, inner_nb, self.gains,
+                                      u_prev=self.u_prev, dt=obs.dt)
+            u_free = np.asarray(nominal.value, float)
+            cmd = half_command(u_free, x, half_x, self.pair_rate, self.gains.safety_distance,
+                               self.gains.u_max)
+            relaxed["nominal_relaxed"] = float(outer.fallback) + float(nominal.fallback)
+            trapped = outer
+            outer = CpfSolution(half.value, outer.slack, half.status,
+                                outer.solve_us + half.solve_us, outer.active, outer.barrier,
+                                half.fallback)
+            inner = CpfSolution(np.asarray(cmd.value, float), nominal.slack, cmd.status,
+                                nominal.solve_us + cmd.solve_us, nominal.active,
+                                nominal.barrier, cmd.fallback)
+        elif pairs and self.theta_prev is not None and self.u_prev is not None:
             # shared pair rows (docs/cpf.md): the gated QPs give the nominal rate and command
             # (their rows toward higher vehicles only shape it: a nominal without a solution
             # takes its least-violating value and is counted in `nominal_relaxed`); D_s is

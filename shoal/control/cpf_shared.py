@@ -1,6 +1,12 @@
-"""Shared pair rows of CPF decided without serialisation (docs/cpf.md "Shared pair rows") [ours].
+"""Pair rows of CPF decided without serialisation (docs/cpf.md "Half pair rows", "Shared pair
+rows") [ours]. Pure math: numpy in, numpy out.
 
-Pure math: numpy in, numpy out. In a lockstep tick k every vehicle decides at the same time on
+Half rows (4.30h)/(4.27h), the default: each vehicle keeps its half of the pair's decay,
+c_i >= -beta h / 2, on the true n and h, for every neighbour point within the radius r of its
+estimate (the age of the PathInfo sets r); the two halves add up whatever either picks, and
+theta = 0, u = 0 keep every row (`half_rate`, `half_command`).
+
+Shared rows (4.30s)/(4.27s): in a lockstep tick k every vehicle decides at the same time on
 its neighbours' PathInfo of tick k-1, so it knows a neighbour's previous rate and command
 exactly but not the ones it is choosing now. For a pair (i, j) of virtual points (outer QP,
 velocities grad_i theta_i) or of positions (inner QP, velocities u_i), with p = (own point -
@@ -28,6 +34,7 @@ slack per row weighted FALLBACK_WEIGHT) is returned with `fallback` = True.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -84,11 +91,91 @@ def shared_command(u_nom: np.ndarray, x: np.ndarray, pairs: Sequence[NeighbourEs
     return _filter(np.asarray(u_nom, float)[:2], G, lo, ids, u_max)
 
 
+def direction_error(radius: float, distance: float) -> float:
+    """Largest |n - n_hat| for n = p / |p|, n_hat = p_hat / |p_hat|, |p - p_hat| <= radius,
+    |p_hat| = distance: the angle between p and p_hat is at most asin(r / |p_hat|) (the
+    tangent from the origin to the ball) and |n - n_hat| = 2 sin(angle / 2); any direction
+    (2) when the ball holds the origin."""
+    if radius <= 0:
+        return 0.0
+    if distance <= radius:
+        return 2.0
+    return 2.0 * math.sin(0.5 * math.asin(radius / distance))
+
+
+def half_bound(beta: float, distance: float, radius: float, safety_distance: float) -> float:
+    """(4.30h)/(4.27h) right-hand side: -beta max(0, |p_hat| - r - D_s) / 2, at most the true
+    -beta h / 2 for every neighbour point within r of the estimate, given h >= 0."""
+    return -0.5 * beta * max(0.0, distance - radius - safety_distance)
+
+
+def half_rate(theta_nom: float, x_d: np.ndarray, grad: np.ndarray,
+              pairs: Sequence[tuple[NeighbourEstimate, float]], beta: float,
+              safety_distance: float, theta_max: float = float("inf")) -> CpfSolution:
+    """The rate closest to `theta_nom` (|theta| <= theta_max) that keeps the half row (4.30h)
+    toward every neighbour of `pairs`, (estimate, r): its virtual point lies within r of
+    x_d of the estimate (docs/cpf.md "Half pair rows"). Rows, e = direction_error(r, |p_hat|):
+        (n_hat . grad -+ e |grad|) theta >= -beta max(0, |p_hat| - r - D_s) / 2
+    (both signs when r > 0: c_i = n . grad theta >= n_hat . grad theta - e |grad| |theta|).
+    theta = 0 keeps every row."""
+    g0, g1 = float(grad[0]), float(grad[1])
+    g_norm = math.hypot(g0, g1)
+    low, high = -theta_max, theta_max
+    rows: list[tuple[int, float, float]] = []  # (id, coef, b): coef theta >= b, b <= 0
+    for est, radius in pairs:
+        jx, jy = est.x_d.tolist()
+        jg0, jg1 = est.grad.tolist()
+        n0, n1, d = unit_xy(float(x_d[0]) - jx, float(x_d[1]) - jy, g0 - jg0, g1 - jg1)
+        a, e = n0 * g0 + n1 * g1, direction_error(radius, d) * g_norm
+        b = half_bound(beta, d, radius, safety_distance)
+        for coef in ((a,) if e == 0 else (a - e, a + e)):
+            rows.append((est.id, coef, b))
+            if coef > 0:
+                low = max(low, b / coef)
+            elif coef < 0:
+                high = min(high, b / coef)
+    # one variable: the rows make an interval that holds 0, and the minimiser of
+    # (theta - theta_nom)^2 over it is the clipped nominal, exact, so no QP is needed
+    theta = min(max(float(theta_nom), low), high)
+    barrier: dict[int, float] = {}
+    for j, coef, b in rows:
+        barrier[j] = min(barrier.get(j, math.inf), coef * theta - b)
+    return CpfSolution(np.array(theta), 0.0, "solved", 0.0,
+                       [j for j, v in barrier.items() if v <= 1e-9], barrier)
+
+
+def half_command(u_nom: np.ndarray, x: np.ndarray,
+                 pairs: Sequence[tuple[NeighbourEstimate, float]], beta: float,
+                 safety_distance: float, u_max: float = float("inf")) -> CpfSolution:
+    """The command closest to `u_nom` (per axis within u_max) that keeps the half row (4.27h)
+    toward every neighbour of `pairs`, (estimate, r): its position lies within r of x of the
+    estimate. Rows, e = direction_error(r, |p_hat|), for each sign pair s in {-1, 1}^2 when
+    r > 0 (|u| <= |u_x| + |u_y| = max_s s . u):
+        (n_hat - e s) . u >= -beta max(0, |p_hat| - r - D_s) / 2.
+    u = 0 keeps every row."""
+    x0, x1 = float(x[0]), float(x[1])
+    rows, lo, ids = [], [], []
+    for est, radius in pairs:
+        jx, jy = est.x.tolist()
+        dx, dy = est.x_d.tolist()
+        n0, n1, d = unit_xy(x0 - jx, x1 - jy, x0 - dx, x1 - dy)
+        e = direction_error(radius, d)
+        b = half_bound(beta, d, radius, safety_distance)
+        signs = ((0.0, 0.0),) if e == 0 else ((1, 1), (1, -1), (-1, 1), (-1, -1))
+        for s0, s1 in signs:
+            rows.append([n0 - e * s0, n1 - e * s1])
+            lo.append(b)
+            ids.append(est.id)
+    return _filter(np.asarray(u_nom, float)[:2], np.array(rows).reshape(-1, 2), np.array(lo),
+                   ids, u_max, known_safe=True)
+
+
 def _filter(v_nom: np.ndarray, G: np.ndarray, h_l: np.ndarray, ids: list,
-            bound: float = float("inf")) -> CpfSolution:
+            bound: float = float("inf"), known_safe: bool = False) -> CpfSolution:
     """min |v - v_nom|^2 s.t. G v >= h_l, |v_k| <= bound. When the nominal value clipped to
     the box keeps every row it is the exact minimiser (the box projection of a separable
-    quadratic, feasible): returned without a QP, status "solved"."""
+    quadratic, feasible): returned without a QP, status "solved". `known_safe`: v = 0 keeps
+    every row (the half rows), so a solver failure returns 0, reported as a fallback."""
     k = v_nom.size
     x_l, x_u = np.full(k, -bound), np.full(k, bound)
     v0 = np.minimum(np.maximum(v_nom, x_l), x_u)  # np.clip
@@ -104,6 +191,8 @@ def _filter(v_nom: np.ndarray, G: np.ndarray, h_l: np.ndarray, ids: list,
     res = solve_qp(P, c, G, h_u=np.full(m, np.inf), h_l=h_l, x_l=x_l, x_u=x_u)
     fallback = res.x is None
     status, us = res.status, res.solve_us
+    if fallback and known_safe:
+        return CpfSolution(np.zeros(k), 0.0, status, us, fallback=True)
     if fallback:
         P2 = np.zeros((k + m, k + m))
         P2[:k, :k] = P
