@@ -144,14 +144,20 @@ def half_rate(theta_nom: float, x_d: np.ndarray, grad: np.ndarray,
                        [j for j, v in barrier.items() if v <= 1e-9], barrier)
 
 
+# |u| <= max_k w_k . u / cos(pi / 8) over the 8 unit vectors w_k 45 degrees apart (the
+# regular octagon circumscribing the unit circle), stored scaled by 1 / cos(pi / 8)
+_OCTAGON = tuple((math.cos(k * math.pi / 4) / math.cos(math.pi / 8),
+                  math.sin(k * math.pi / 4) / math.cos(math.pi / 8)) for k in range(8))
+
+
 def half_command(u_nom: np.ndarray, x: np.ndarray,
                  pairs: Sequence[tuple[NeighbourEstimate, float]], beta: float,
                  safety_distance: float, u_max: float = float("inf")) -> CpfSolution:
     """The command closest to `u_nom` (per axis within u_max) that keeps the half row (4.27h)
     toward every neighbour of `pairs`, (estimate, r): its position lies within r of x of the
-    estimate. Rows, e = direction_error(r, |p_hat|), for each sign pair s in {-1, 1}^2 when
-    r > 0 (|u| <= |u_x| + |u_y| = max_s s . u):
-        (n_hat - e s) . u >= -beta max(0, |p_hat| - r - D_s) / 2.
+    estimate. Rows, e = direction_error(r, |p_hat|), for each of the 8 unit vectors w_k 45
+    degrees apart when r > 0 (|u| <= max_k w_k . u / cos(pi / 8)):
+        (n_hat - e w_k / cos(pi / 8)) . u >= -beta max(0, |p_hat| - r - D_s) / 2.
     u = 0 keeps every row."""
     x0, x1 = float(x[0]), float(x[1])
     rows, lo, ids = [], [], []
@@ -161,9 +167,8 @@ def half_command(u_nom: np.ndarray, x: np.ndarray,
         n0, n1, d = unit_xy(x0 - jx, x1 - jy, x0 - dx, x1 - dy)
         e = direction_error(radius, d)
         b = half_bound(beta, d, radius, safety_distance)
-        signs = ((0.0, 0.0),) if e == 0 else ((1, 1), (1, -1), (-1, 1), (-1, -1))
-        for s0, s1 in signs:
-            rows.append([n0 - e * s0, n1 - e * s1])
+        for w0, w1 in (((0.0, 0.0),) if e == 0 else _OCTAGON):
+            rows.append([n0 - e * w0, n1 - e * w1])
             lo.append(b)
             ids.append(est.id)
     return _filter(np.asarray(u_nom, float)[:2], np.array(rows).reshape(-1, 2), np.array(lo),
