@@ -90,3 +90,17 @@ def test_chatter_that_still_progresses_or_ends_is_no_deadlock() -> None:
     assert not detect_deadlock(T, {i: s for i, (s, _) in stuck.items()}, V_D,
                                gamma={i: g for i, (_, g) in stuck.items()},
                                path_length=ended)["detected"]
+
+
+def test_the_rest_of_a_fleet_stuck_after_one_has_passed_is_a_deadlock() -> None:
+    """Vehicle 1 gets through and reaches its path end at 4 s, driving on; vehicles 2 and 3
+    stop for good at 3 s (a gridlock at the crossing): a deadlock. With only one vehicle left
+    on its path, a stall of that one is not (a deadlock takes two)."""
+    speeds = {1: np.full_like(T, V_D), 2: stall(3.0, 10.0), 3: stall(3.0, 10.0)}
+    gamma = {i: np.cumsum(speeds[i]) * 0.1 for i in speeds}
+    ends = {1: float(gamma[1][40]), 2: 1e9, 3: 1e9}
+    dl = detect_deadlock(T, speeds, V_D, gamma=gamma, path_length=ends)
+    assert dl["detected"]
+    assert abs(dl["time_s"] - 3.0) <= 0.1 + 1e-9  # within one sample of the onset
+    ends[3] = float(gamma[3][20])  # vehicle 3 reached its end before it stopped
+    assert not detect_deadlock(T, speeds, V_D, gamma=gamma, path_length=ends)["detected"]

@@ -2,12 +2,14 @@
 
 Pure functions on numpy arrays; the summary code reads the recording and calls them.
 
-Deadlock: every vehicle's path speed |gamma_dot_i| is below `ratio` * v_d (5 %) for more than
-`min_duration_s` (2 s) while no vehicle has reached its path end (gamma_i >= path length); or,
-when gamma is given, every vehicle's mean path speed over such a window,
-|gamma_i(t) - gamma_i(t - T)| / T with T > `min_duration_s`, is below `ratio` * v_d: a fleet
-whose rates chatter (fallbacks alternating forward and back) but that gets nowhere, so that
-nobody passes the crossing, is stalled as well although its path speeds are not small.
+Deadlock: among the vehicles that have not reached their path end (gamma_i >= path length), at
+least two (or the whole fleet, if smaller), every one's path speed |gamma_dot_i| is below
+`ratio` * v_d (5 %) for more than `min_duration_s` (2 s); or, when gamma is given, every such
+vehicle's mean path speed over such a window, |gamma_i(t) - gamma_i(t - T)| / T with
+T > `min_duration_s`, is below `ratio` * v_d: a fleet whose rates chatter (fallbacks alternating
+forward and back) but that gets nowhere, so that nobody passes the crossing, is stalled as well
+although its path speeds are not small. Vehicles past their path end are left out, so the rest
+of a fleet stuck behind the crossing after some have passed is a deadlock too.
 
 Crossing order: vehicle i has passed the crossing point c at the first time its along-path
 coordinate (x_i(t) - c) . d_i changes from negative to non-negative, d_i its direction of
@@ -45,15 +47,16 @@ def detect_deadlock(t: np.ndarray, path_speed: Mapping[int, np.ndarray], v_d: fl
     none = {"detected": False, "time_s": None, "detected_at_s": None, "positions": {}}
     if not ids or t.size == 0:
         return none
-    slow = np.ones(t.size, bool)
-    for i in ids:
-        slow &= np.abs(np.asarray(path_speed[i], float)) < ratio * abs(v_d)
-    ended = np.zeros(t.size, bool)
+    ended = {i: np.zeros(t.size, bool) for i in ids}  # vehicle i has reached its path end
     if gamma is not None and path_length is not None:
         for i in ids:
             if i in gamma and i in path_length:
-                ended |= np.maximum.accumulate(np.asarray(gamma[i], float) >= path_length[i])
-    slow &= ~ended
+                ended[i] = np.maximum.accumulate(np.asarray(gamma[i], float) >= path_length[i])
+    left = np.sum([~ended[i] for i in ids], axis=0)
+    enough = left >= min(2, len(ids))  # a stall needs two vehicles still on their paths
+    slow = enough.copy()
+    for i in ids:
+        slow &= (np.abs(np.asarray(path_speed[i], float)) < ratio * abs(v_d)) | ended[i]
     onset, found = None, None
     start = None
     for k in range(t.size):
@@ -73,10 +76,10 @@ def detect_deadlock(t: np.ndarray, path_speed: Mapping[int, np.ndarray], v_d: fl
         if k_idx.size:
             s = s[ok]
             span = t[k_idx] - t[s]
-            stuck = ~ended[k_idx]
+            stuck = enough[k_idx].copy()
             for i in ids:
                 g = np.asarray(gamma[i], float)
-                stuck &= np.abs(g[k_idx] - g[s]) < ratio * abs(v_d) * span
+                stuck &= (np.abs(g[k_idx] - g[s]) < ratio * abs(v_d) * span) | ended[i][k_idx]
             hit = np.nonzero(stuck)[0]
             if hit.size and (found is None or k_idx[hit[0]] < found):
                 onset, found = int(s[hit[0]]), int(k_idx[hit[0]])
