@@ -12,6 +12,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from agents.still import StillNeighbours
+
 # what a failing controller step raises; the vehicle loop turns it into the safe stop
 CONTROLLER_ERRORS = (ArithmeticError, ValueError, np.linalg.LinAlgError)
 
@@ -56,6 +58,8 @@ class Observation:
     obstacles: dict[int, np.ndarray] = field(default_factory=dict)  # id -> 4x2 corners
     new_obstacles: bool = False
     priorities: dict[int, int] = field(default_factory=dict)
+    # when each neighbour is known not to move (its agent is gone; agents/still.py)
+    still: StillNeighbours | None = None
 
 
 @dataclass

@@ -32,6 +32,7 @@ from agents.controller import (
 from agents.controllers import make_controller
 from agents.gates import LockstepGates
 from agents.links import LinkEmulation
+from agents.still import StillNeighbours
 from agents.warmup import warm_up
 from proto import (
     Clock,
@@ -46,6 +47,7 @@ from proto import (
 )
 from proto.keys import vehicle_id_of
 from shoal.control.resync import closest_gamma, consensus_gamma
+from shoal.defaults import setting
 from shoal.net import links_from_scenario
 from shoal.runtime.node import Node
 from supervisor.priority import desired_priorities
@@ -89,6 +91,7 @@ class Agent:
         self.gates = LockstepGates(vid, [v["id"] for v in sc["vehicles"]], self.dt,
                                    self.path_period, self.path_sources, node.incarnation == 0)
         self.lockstep = sc["run"]["mode"] == "lockstep"
+        self.still = StillNeighbours(self.dt, float(setting(sc, "world.failsafe_hold_s")))
         self.priority_order = bool(sc["network"]["priority_order"])
         self.desired_priority = desired_priorities(sc)
         self.log = node.series_log()
@@ -125,7 +128,11 @@ class Agent:
         return self.priorities.get(vid, self.desired_priority.get(vid, vid))
 
     def on_agent_alive(self, key: str, up: bool) -> None:
-        self.gates.agent_alive(int(key.rsplit("/", 1)[1]), up)
+        vid = int(key.rsplit("/", 1)[1])
+        self.gates.agent_alive(vid, up)
+        if vid != self.vid:  # agents/still.py: from the newest Clock received here
+            t_new = max(self.t, self.state.t if self.state is not None else 0.0)
+            (self.still.back if up else self.still.gone)(vid, t_new)
 
     def on_target(self, msg: TargetState) -> None:
         t_rx = self.links.deliver(f"target{msg.id}->vehicle{self.vid}", msg.t, self.pose[:2],
@@ -216,6 +223,7 @@ class Agent:
             if kind == "path":
                 old = self.neighbours.get(msg.id)
                 if old is None or msg.t >= old.t:
+                    self.still.prune(msg.id, msg.t)
                     self.neighbours[msg.id] = Neighbour(
                         msg.id, msg.t, t_rx, msg.gamma, msg.gamma_dot, np.asarray(msg.pose),
                         np.asarray(msg.u), dict(msg.extra))
@@ -253,7 +261,7 @@ class Agent:
                           vel=np.asarray(msg.vel), neighbours=dict(self.neighbours),
                           target=self.target, new_target=self.new_target,
                           obstacles=dict(self.obstacles), new_obstacles=self.new_obstacles,
-                          priorities=dict(self.priorities))
+                          priorities=dict(self.priorities), still=self.still)
         self.new_target = self.new_obstacles = False
         if self.resync_pending and not self.resync(obs):
             # coordinated, restarted, no neighbour heard yet: hold still (safe stop)

@@ -13,8 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.controller import ControlOutput, Neighbour, Observation
+from agents.controller import ControlOutput, Neighbour, Observation, QPReport
 from agents.controllers import make_controller
+from agents.still import StillNeighbours
 from shoal.net.links import LinkModel, links_from_scenario
 from shoal.results.deadlock import crossing_order, detect_deadlock
 from shoal.scenario import load
@@ -51,7 +52,13 @@ class LockstepRun:
 
 
 def run_lockstep(scenario: str, duration: float, seed: int = 0,
-                 overrides: list[str] | None = None) -> LockstepRun:
+                 overrides: list[str] | None = None,
+                 outage: tuple[int, float, float] | None = None, tokens: bool = True
+                 ) -> LockstepRun:
+    """`outage` = (vehicle, t_gone, t_back): that agent is gone (no step, no PathInfo; the
+    world stops its vehicle at once, u = 0) and comes back with its state; with `tokens` the
+    others learn it from its liveliness token at the tick it goes and comes back
+    (agents/still.py)."""
     scen = load(SCENARIOS / scenario, list(overrides or []))
     rng = np.random.default_rng(seed)
     dt = 1.0 / scen["run"]["control_rate"]
@@ -70,6 +77,7 @@ def run_lockstep(scenario: str, duration: float, seed: int = 0,
     reports: dict[int, set[int]] = {}
     series: dict[str, dict[int, list]] = {k: {i: [] for i in ctrls}
                                           for k in ("x", "virtual", "gamma", "theta")}
+    still = {i: StillNeighbours(dt, float(scen["world"]["failsafe_hold_s"])) for i in ctrls}
     fallbacks = 0
     ticks = int(round(duration / dt))
     for tick in range(ticks):
@@ -81,17 +89,29 @@ def run_lockstep(scenario: str, duration: float, seed: int = 0,
         for _, i, vec in due:
             held[i] = vec
         fresh: dict[int, ControlOutput] = {}
+        gone = outage is not None and outage[1] <= t < outage[2]
+        if outage is not None and tokens and tick in (round(outage[1] / dt), round(outage[2] / dt)):
+            for i in ctrls:
+                if i != outage[0]:
+                    (still[i].gone if gone else still[i].back)(outage[0], t)
         for i in ctrls:
+            if gone and i == outage[0]:
+                continue
             for j, o in last.items():
                 if j != i and links[j, i].deliver(t - dt) is not None:
+                    still[i].prune(j, t - dt)
                     heard[i][j] = Neighbour(j, t - dt, t, o.gamma, o.gamma_dot,
                                             np.array([*x[j], 0.0]) - np.array([*o.u, 0.0]) * dt,
                                             o.u, dict(o.path_extra))
             nbs = dict(heard[i])
             obs = Observation(t, dt, tick, np.array([*x[i], 0.0]), np.zeros(2), nbs,
-                              priorities=held[i] if gated else {})
+                              priorities=held[i] if gated else {}, still=still[i])
             fresh[i] = ctrls[i].step(obs)
         reports = {i: set(o.qp.active) | set(o.qp.active_gamma) for i, o in fresh.items()}
+        if gone:  # the world stops the silent vehicle at once (failsafe_hold_s = 0)
+            j = outage[0]
+            fresh[j] = ControlOutput(np.zeros(2), float(ctrls[j].gamma), 0.0,
+                                     qp=QPReport(status="bypass", solve_us=0.0))
         for i, o in fresh.items():
             fallbacks += int(o.qp.fallback)
             series["x"][i].append(x[i].copy())
@@ -99,7 +119,7 @@ def run_lockstep(scenario: str, duration: float, seed: int = 0,
             series["gamma"][i].append(o.gamma)
             series["theta"][i].append(o.gamma_dot)
             x[i] = x[i] + np.asarray(o.u, float) * dt
-        last = fresh
+        last = {i: o for i, o in fresh.items() if not (gone and i == outage[0])}
     arr = {k: {i: np.array(v) for i, v in s.items()} for k, s in series.items()}
     tt = np.arange(ticks) * dt
     paths = {i: c.path for i, c in ctrls.items()}

@@ -1,8 +1,9 @@
 """Safe cooperative path following through real processes and Zenoh (thesis 4.3.5).
 
-Three fleet runs, each shared by several tests: the crossing without priorities (deadlock),
+Four fleet runs, each shared by several tests: the crossing without priorities (deadlock),
 the crossing with priorities and the supervisor killed at 6 s (after every vehicle has crossed),
-and the eight-vehicle star with priorities."""
+the crossing with an agent killed and restarted before anyone crosses, and the eight-vehicle
+star with priorities."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from fleet import SCENARIOS, FleetRun, run_fleet
 pytestmark = pytest.mark.e2e
 
 SUPERVISOR_KILL_S = 6.0  # after the last crossing (about 5 s)
+OUTAGE = (2.5, 4.5)  # s: agent 3 killed before anyone crosses, restarted 2 s later
 
 
 @pytest.fixture(scope="module")
@@ -35,9 +37,18 @@ def crossing(tmp_path_factory: pytest.TempPathFactory) -> FleetRun:
 
 
 @pytest.fixture(scope="module")
+def outage(tmp_path_factory: pytest.TempPathFactory) -> FleetRun:
+    run = run_fleet(tmp_path_factory.mktemp("cpf_outage"), str(SCENARIOS / "cpf_crossing.toml"),
+                    "--fault", f'kind="kill", process="agent-3", at={OUTAGE[0]}, '
+                    f"restart_after={OUTAGE[1] - OUTAGE[0]}", timeout=240)
+    assert run.proc.returncode == 0, run.proc.stderr
+    return run
+
+
+@pytest.fixture(scope="module")
 def star(tmp_path_factory: pytest.TempPathFactory) -> FleetRun:
     run = run_fleet(tmp_path_factory.mktemp("cpf_star"), str(SCENARIOS / "cpf_star.toml"),
-                    "--duration", "12", timeout=300)
+                    "--duration", "14", timeout=300)  # the last passes at 12.1 s (docs/cpf.md)
     assert run.proc.returncode == 0, run.proc.stderr
     return run
 
@@ -104,3 +115,16 @@ def test_star_no_distance_below_the_safety_distance(star: FleetRun) -> None:
     s = star.summary
     assert s["min_vehicle_distance_m"] >= s["safety_distance_m"]
     assert s["min_virtual_point_distance_m"] >= s["safety_distance_m"]
+
+
+def test_the_others_cross_while_a_dead_agent_is_away(outage: FleetRun) -> None:
+    """Its token gone, the others know its vehicle stopped (agents/still.py): they go on with
+    D_s kept instead of waiting for it to come back (docs/cpf.md "Dead neighbours")."""
+    s = outage.summary
+    assert [r["process"] for r in s["restarts"]] == ["agent-3"]
+    assert s["crossing"]["order"] == [2, 1, 3]
+    assert s["crossing"]["times_s"][0] < OUTAGE[1]  # the first crossed before 3 was back
+    assert s["deadlock"]["detected"] is False
+    assert s["min_vehicle_distance_m"] >= s["safety_distance_m"]
+    assert s["min_virtual_point_distance_m"] >= s["safety_distance_m"]
+    assert s["qp"]["fallbacks"] == 0

@@ -65,3 +65,19 @@ def test_star_under_bursty_loss_with_the_shared_rows_comes_inside_d_s() -> None:
     to hold the same one-tick-old numbers: a vehicle comes inside D_s."""
     run = run_lockstep("cpf_star.toml", 14.0, 3, [BURSTY_LOSS, 'controller.pair_rows="shared"'])
     assert min(run.min_distance, run.min_virtual_distance) < run.safety_distance
+
+
+def test_a_dead_neighbour_known_by_its_token_does_not_stall_the_crossing() -> None:
+    """An agent gone for 2 s (vehicle stopped by the world) under bursty loss: with its token's
+    loss known, the others' rows stop growing its uncertainty and the crossing goes on; without,
+    it stalls (flagged a deadlock) until the agent is back. D_s holds in both."""
+    for seed in range(3):
+        runs = {tokens: run_lockstep("cpf_crossing.toml", 12.0, seed, [BURSTY_LOSS],
+                                     outage=(2, 3.0, 5.0), tokens=tokens)
+                for tokens in (False, True)}
+        for run in runs.values():
+            assert run.min_distance >= run.safety_distance
+            assert run.min_virtual_distance >= run.safety_distance
+            assert run.fallbacks == 0
+            assert len(run.order) == 3
+        assert runs[False].deadlock and not runs[True].deadlock

@@ -40,6 +40,7 @@ import numpy as np
 
 from agents.controller import ControlOutput, Neighbour, Observation, QPReport
 from agents.params import optional, positive, read_params, spec_field
+from agents.still import StillNeighbours, still_time
 from shoal.control.cpf import (
     CpfGains,
     CpfSolution,
@@ -124,8 +125,8 @@ class CooperativePathFollowing:
         else:
             self.stale_after = math.inf if self.half else max(1.0 / path_rate, dt) + 1e-6
         # integrator: each axis saturates at u_max (p_dot = sat(u)), plus the current
-        self.speed_limit = float(np.sqrt(2.0) * self.gains.u_max
-                                 + np.hypot(*setting(scenario, "world.current")))
+        self.current_speed = float(np.hypot(*setting(scenario, "world.current")))
+        self.speed_limit = float(np.sqrt(2.0) * self.gains.u_max + self.current_speed)
         self.gamma = float(vehicle.get("gamma0", 0.0))
         self.overtaken: int | None = None  # neighbour this vehicle overtakes while trapped
         self.theta_prev: float | None = None  # last rate and command (rate bounds, 4.30r/4.27r)
@@ -164,25 +165,36 @@ class CooperativePathFollowing:
             est.extra_distance = reach_radius(age, self.speed_limit)
         return est, gamma
 
-    def _half_pair(self, n: Neighbour, t: float, dt: float
+    def _half_pair(self, n: Neighbour, t: float, dt: float, still: StillNeighbours | None = None
                    ) -> tuple[NeighbourEstimate, float, float] | None:
         """(estimate, r_d, r_x) for the half rows (docs/cpf.md "Half pair rows"): j's PathInfo
         of tick k0 carries its position and virtual point at k0 and the command and rate it
         holds over the next tick (A1), so one tick of dead reckoning is exact; each further
         tick (lost or late PathInfo) moves its position by at most speed_limit dt and its
-        virtual point by at most theta_max |grad| dt (arc length), the radii r_x, r_d."""
+        virtual point by at most theta_max |grad| dt (arc length), the radii r_x, r_d; a tick in
+        which j is known still (`still`: its agent is gone) adds only the current's drift to
+        r_x and nothing to r_d (docs/cpf.md "Dead neighbours")."""
         if n.id not in self.paths:
             return None
         age = max(t - n.t, 0.0)
         known = min(age, dt)
         missing = max(0.0, age - dt - 1e-9)
+        # time in which j is known not to move (its agent gone: agents/still.py); a stopped
+        # vehicle still drifts with the current
+        still_x = still_d = 0.0
+        if still is not None and missing > 0:
+            t0 = n.t + dt
+            still_x = still_time(still.vehicle.get(n.id, []), t0, t)
+            still_d = still_time(still.gamma.get(n.id, []), t0, t)
         path = self.paths[n.id]
         gamma = n.gamma + n.gamma_dot * known
         x_d, grad = path.point(gamma), path.tangent(gamma)
         x = np.asarray(n.pose, float)[:2] + np.asarray(n.u, float)[:2] * known
         theta_max = self.gains.theta_max
-        r_d = 0.0 if missing == 0 else missing * theta_max * float(np.hypot(*grad))
-        r_x = 0.0 if missing == 0 else missing * self.speed_limit
+        r_d = 0.0 if missing == 0 else \
+            max(0.0, missing - still_d) * theta_max * float(np.hypot(*grad))
+        r_x = 0.0 if missing == 0 else \
+            max(0.0, missing - still_x) * self.speed_limit + still_x * self.current_speed
         est = NeighbourEstimate(n.id, x, np.asarray(n.u, float)[:2], gamma,
                                 float(n.gamma_dot), x_d, grad)
         return est, r_d, r_x
@@ -251,7 +263,7 @@ class CooperativePathFollowing:
             dists.append(math.hypot(x0 - float(nb.pose[0]), x1 - float(nb.pose[1])))
             if self.half:
                 # (4.30h)/(4.27h) toward every neighbour, heard on time or not
-                if (hp := self._half_pair(nb, obs.t, obs.dt)) is not None:
+                if (hp := self._half_pair(nb, obs.t, obs.dt, obs.still)) is not None:
                     half_d.append((hp[0], hp[1]))
                     half_x.append((hp[0], hp[2]))
             if est is None:
