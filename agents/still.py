@@ -9,6 +9,9 @@ one control period of being sent):
   received when it learns of the loss (the world can be at most one tick further, and the dead
   agent computed no tick the world had not reached), so the vehicle stops moving by
   t_new + 2 dt + failsafe_hold_s and its path variable stops at t_new + 2 dt;
+* a restarted agent re-initialises its path variable (docs/faults.md "Restarted agent"): the
+  jump is bounded by nothing, so its virtual point is unknown until a PathInfo it sent after its
+  token came back arrives (`rejoined`);
 * a restarted agent sends its first command after it declared its token (node.announce), so
   the world applies it at a tick reached after the declaration; the token is here within a
   period, so that tick is at least t_new - dt, t_new the newest Clock here when the token
@@ -33,6 +36,10 @@ class StillNeighbours:
         self.dt, self.hold_s = dt, hold_s
         self.vehicle: dict[int, list[Interval]] = {}
         self.gamma: dict[int, list[Interval]] = {}
+        # vid -> sim time its token came back: a restarted agent re-initialises its path
+        # variable (a jump no rate bound covers), so its virtual point is unknown until a
+        # PathInfo sent after that time arrives
+        self.rejoined: dict[int, float] = {}
 
     def gone(self, vid: int, t_new: float) -> None:
         """vid's token was lost; t_new: the newest Clock time received here."""
@@ -45,6 +52,7 @@ class StillNeighbours:
     def back(self, vid: int, t_new: float) -> None:
         """vid's token came back (a restarted agent); t_new as in `gone`."""
         end = t_new - self.dt
+        self.rejoined[vid] = end
         for table in (self.vehicle, self.gamma):
             spans = table.get(vid, [])
             if spans and not math.isfinite(spans[-1][1]):
@@ -53,7 +61,10 @@ class StillNeighbours:
                     spans.append((start, end))
 
     def prune(self, vid: int, t_heard: float) -> None:
-        """Forget the intervals that end before vid's newest PathInfo (sent at t_heard)."""
+        """Forget the intervals that end before vid's newest PathInfo (sent at t_heard), and
+        that its path variable is unknown once it was sent after its agent came back."""
+        if t_heard >= self.rejoined.get(vid, math.inf):
+            del self.rejoined[vid]
         for table in (self.vehicle, self.gamma):
             if vid in table:
                 table[vid] = [s for s in table[vid] if s[1] > t_heard]

@@ -112,3 +112,31 @@ def test_a_restarted_vessel_resumes_its_route_instead_of_driving_back_to_goal_0(
     assert vessel.goal_index == 1
     assert vessel.path.point(vessel.path.length) == pytest.approx(goals[1], abs=1e-6)
     assert np.hypot(*(vessel.path.point(0.0) - pose[:2])) <= 1.0  # p_eps, eps_x ahead
+
+
+def test_a_restarted_cpf_vehicle_keeps_d_s_from_every_point_a_late_neighbour_can_be_at():
+    """A neighbour heard 0.5 s ago may have moved its virtual point by theta_max |grad| per
+    second since (the half rows' ball): the resync gamma keeps D_s from the whole ball."""
+    from agents.controller import Neighbour, Observation
+
+    scenario, cpf = _crossing_vehicle(1)
+    others = [v for v in scenario["vehicles"] if v["id"] != 1]
+    target = 0.5 * cpf.path.length
+    t, age = 4.0, 0.5
+    heard = {v["id"]: Neighbour(v["id"], t - age, t - age, target, 0.0, np.zeros(3),
+                                np.zeros(2)) for v in others}
+    g = cpf.resync_gamma(Observation(t, 0.02, 200, np.zeros(3), np.zeros(2),
+                                     neighbours=heard), target)
+    assert g is not None
+    d_s = cpf.gains.safety_distance
+    reach = (age - 0.02) * cpf.gains.theta_max  # |grad| = 1 on these lines
+    for v in others:
+        path_j = cpf.paths[v["id"]]
+        for s in np.linspace(target - reach, target + reach, 201):  # every point j can be at
+            assert np.hypot(*(cpf.path.point(g) - path_j.point(s))) >= d_s - 1e-9
+
+
+def test_an_infinite_radius_leaves_no_gamma():
+    path = Line(np.array([-10.0, 0.0]), np.array([10.0, 0.0]))
+    assert separated_gamma(path, 10.0, [np.array([0.0, 5.0])], 1.0, path.length,
+                           radii=[np.inf]) is None

@@ -38,6 +38,23 @@ def test_a_returning_token_closes_the_interval_one_tick_before_it_was_seen() -> 
     assert still.vehicle[3] == [(2.0 + 2 * DT, 4.0 - DT)]
 
 
+def test_a_restarted_neighbours_virtual_point_is_unknown_until_it_speaks_again() -> None:
+    sc = load(SCENARIOS / "cpf_star.toml", [])
+    ctrl = make_controller(sc["vehicles"][0], sc, "vehicles[0]")
+    j = sc["vehicles"][1]
+    old = Neighbour(j["id"], 1.0, 1.0, 0.5, 2.0, np.array([*j["start"][:2], 0.0]),
+                    np.array([1.0, 0.0]))
+    still = StillNeighbours(DT, hold_s=0.0)
+    still.gone(j["id"], 1.5)
+    still.back(j["id"], 3.0)  # it re-initialises its gamma: no rate bound covers the jump
+    _, r_d, r_x = ctrl._half_pair(old, 3.5, DT, still)
+    assert r_d == math.inf and math.isfinite(r_x)  # its vehicle still moves continuously
+    still.prune(j["id"], 1.0)  # a late PathInfo of the old incarnation: still unknown
+    assert j["id"] in still.rejoined
+    still.prune(j["id"], 3.2)  # sent after it came back
+    assert j["id"] not in still.rejoined
+
+
 def test_intervals_before_the_newest_pathinfo_are_forgotten() -> None:
     still = StillNeighbours(DT, hold_s=0.0)
     still.gone(1, 1.0)

@@ -193,6 +193,8 @@ class CooperativePathFollowing:
         theta_max = self.gains.theta_max
         r_d = 0.0 if missing == 0 else \
             max(0.0, missing - still_d) * theta_max * float(np.hypot(*grad))
+        if still is not None and n.id in still.rejoined:
+            r_d = math.inf  # restarted since: its path variable was re-initialised
         r_x = 0.0 if missing == 0 else \
             max(0.0, missing - still_x) * self.speed_limit + still_x * self.current_speed
         est = NeighbourEstimate(n.id, x, np.asarray(n.u, float)[:2], gamma,
@@ -207,10 +209,13 @@ class CooperativePathFollowing:
         is found."""
         if set(self.paths) - {self.id} - set(obs.neighbours):
             return None
-        points = [est.x_d for n in obs.neighbours.values()
-                  if (est := self._estimate(n, obs.t)[0]) is not None]
-        return separated_gamma(self.path, float(consensus), points, self.gains.safety_distance,
-                               float(getattr(self.path, "length", math.inf)))
+        # each neighbour's virtual point is within r_d of its estimate (the half rows' ball)
+        balls = [(hp[0].x_d, hp[1]) for n in obs.neighbours.values()
+                 if (hp := self._half_pair(n, obs.t, obs.dt, obs.still)) is not None]
+        return separated_gamma(self.path, float(consensus), [b[0] for b in balls],
+                               self.gains.safety_distance,
+                               float(getattr(self.path, "length", math.inf)),
+                               radii=[b[1] for b in balls])
 
     def _update_overtake(self, outer: CpfSolution, priorities: dict[int, int],
                          x_d: np.ndarray, grad: np.ndarray, obs: Observation,

@@ -35,9 +35,11 @@ def closest_gamma(path: Any, position: np.ndarray, length: float, samples: int =
 
 
 def separated_gamma(path: Any, target: float, others: list[np.ndarray], distance: float,
-                    length: float = np.inf, per_metre: int = 100) -> float | None:
-    """The gamma closest to `target` with |p_d(gamma) - x_j| >= distance for every x_j of
-    `others`; None when none of the candidates keeps them all.
+                    length: float = np.inf, per_metre: int = 100,
+                    radii: list[float] | None = None) -> float | None:
+    """The gamma closest to `target` with |p_d(gamma) - x_j| >= distance + r_j for every x_j of
+    `others` (r_j from `radii`, default 0: x_j is known within r_j); None when none of the
+    candidates keeps them all (an infinite r_j: never).
 
     Candidates: `target` and a grid with `per_metre` points per unit of gamma over
     target +- (2 len(others) + 1) distance, clipped to [0, length]. Each is checked exactly,
@@ -45,14 +47,18 @@ def separated_gamma(path: Any, target: float, others: list[np.ndarray], distance
     = 1) a straight stretch loses at most an interval of length 2 distance to each disc, so the
     window holds a feasible candidate there; on a curved one it may not (then None)."""
     others = [np.asarray(x, float)[:2] for x in others]
-    half = (2 * len(others) + 1) * distance
+    r = np.zeros(len(others)) if radii is None else np.asarray(radii, float)
+    if not np.all(np.isfinite(r)):
+        return None
+    half = (2 * len(others) + 1) * (distance + float(r.max(initial=0.0)))
     lo, hi = max(0.0, target - half), min(length, target + half)
     grid = np.concatenate([[min(max(target, lo), hi)],
                            np.linspace(lo, hi, max(2, int(np.ceil((hi - lo) * per_metre)) + 1))])
     if not others:
         return float(grid[0])
     pts = np.array([path.point(g) for g in grid])
-    gap = np.min([np.hypot(*(pts - x).T) for x in others], axis=0)
+    gap = np.min([np.hypot(*(pts - x).T) - rj for x, rj in zip(others, r, strict=True)],
+                 axis=0)
     ok = np.flatnonzero(gap >= distance)
     if not ok.size:
         return None
