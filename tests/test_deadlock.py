@@ -104,3 +104,18 @@ def test_the_rest_of_a_fleet_stuck_after_one_has_passed_is_a_deadlock() -> None:
     assert abs(dl["time_s"] - 3.0) <= 0.1 + 1e-9  # within one sample of the onset
     ends[3] = float(gamma[3][20])  # vehicle 3 reached its end before it stopped
     assert not detect_deadlock(T, speeds, V_D, gamma=gamma, path_length=ends)["detected"]
+
+
+def test_virtual_point_distances_leave_out_ticks_an_agent_has_no_record_of() -> None:
+    """A killed agent's series is lost with it: its restarted incarnation's first gamma must not
+    be carried back over the gap, where it would invent a near miss."""
+    from shoal.results.summary.cpf import _min_pair_distance, recorded
+
+    t = np.arange(0.0, 2.0, 0.02)
+    t_rec = t[t >= 1.0]  # the restarted incarnation's record only
+    mask = recorded(t, t_rec, 0.02)
+    assert not mask[t < 1.0 - 1e-9].any() and mask[t >= 1.0].all()
+    a = np.zeros((t.size, 2))
+    b = np.column_stack([np.where(t < 1.0, 0.1, 5.0), np.zeros(t.size)])  # near only in the gap
+    b[~mask] = np.nan
+    assert _min_pair_distance({1: a, 2: b}) == 5.0

@@ -37,12 +37,27 @@ def crossing_point(paths: list[Path]) -> np.ndarray:
 
 
 def _min_pair_distance(xy: dict[int, np.ndarray]) -> float | None:
+    """Smallest distance between two rows of the same tick; NaN rows (no record) are left out."""
     ids = sorted(xy)
     best = np.inf
     for a, i in enumerate(ids):
         for j in ids[a + 1:]:
-            best = min(best, float(np.min(np.hypot(*(xy[i] - xy[j]).T))))
+            d = np.hypot(*(xy[i] - xy[j]).T)
+            d = d[np.isfinite(d)]
+            if d.size:
+                best = min(best, float(d.min()))
     return best if np.isfinite(best) else None
+
+
+def recorded(t: np.ndarray, t_rec: np.ndarray, dt: float) -> np.ndarray:
+    """Which ticks t have a record within half a period in t_rec (sorted): a killed agent's
+    series is lost with it, and interpolating across the gap would invent a virtual point."""
+    if t_rec.size == 0:
+        return np.zeros(t.shape, bool)
+    k = np.searchsorted(t_rec, t)
+    before = np.abs(t - t_rec[np.clip(k - 1, 0, t_rec.size - 1)])
+    after = np.abs(t_rec[np.clip(k, 0, t_rec.size - 1)] - t)
+    return np.minimum(before, after) <= 0.5 * dt + 1e-9
 
 
 def cpf(d: RunData) -> dict[str, Any]:
@@ -55,6 +70,7 @@ def cpf(d: RunData) -> dict[str, Any]:
     paths = {int(v["id"]): path_from_table(v["path"], "path") for v in vehicles}
     ids = [i for i in paths if d.agent_series(i).get("t") is not None and i in order]
     pos, speed, gamma, virtual = {}, {}, {}, {}
+    dt = 1.0 / float(d.scenario["run"]["control_rate"])
     for i in ids:
         s = d.agent_series(i)
         k = order.index(i)
@@ -62,6 +78,7 @@ def cpf(d: RunData) -> dict[str, Any]:
         speed[i] = np.interp(t, s["t"], s["gamma_dot"])
         gamma[i] = np.interp(t, s["t"], s["gamma"])
         virtual[i] = np.array([paths[i].point(g) for g in gamma[i]]).reshape(-1, 2)
+        virtual[i][~recorded(t, np.asarray(s["t"], float), dt)] = np.nan
     v_d = float((d.scenario.get("controller") or {}).get("v_d", 2.0))
     dead = detect_deadlock(t, speed, v_d, pos, gamma, {i: paths[i].length for i in ids})
     centre = crossing_point([paths[i] for i in ids]) if ids else np.zeros(2)
