@@ -6,12 +6,10 @@ off by up to a known radius (lost or late PathInfo), and the pair keeps h(k+1) >
 from __future__ import annotations
 
 import numpy as np
+from cpf_pairs import BETA, D_S, DT, QP_EPS, decay_gap
 
 from shoal.control.cpf import NeighbourEstimate
 from shoal.control.cpf_shared import direction_error, half_command, half_rate
-
-DT, D_S, BETA = 0.02, 1.0, 10.0
-QP_EPS = 1e-7  # well above piqp's eps_abs = 1e-9 used by solve_qp
 
 
 def est(j: int, x, x_d, grad) -> NeighbourEstimate:
@@ -68,11 +66,8 @@ def test_two_rates_on_estimates_of_any_age_keep_the_pair_decay_bound() -> None:
         assert not th_i.fallback and not th_j.fallback
         assert abs(float(th_i.value)) <= 4.0 + 1e-9
         bound_rows += bool(th_i.active) + bool(th_j.active)
-        h0 = np.hypot(*(p_i - p_j)) - D_S
-        q_i = p_i + DT * g_i * float(th_i.value)
-        q_j = p_j + DT * g_j * float(th_j.value)
-        h1 = np.hypot(*(q_i - q_j)) - D_S
-        worst = min(worst, h1 - (1 - BETA * DT) * h0)
+        worst = min(worst, decay_gap(p_i, g_i * float(th_i.value), p_j,
+                                     g_j * float(th_j.value)))
     assert worst >= -QP_EPS
     assert bound_rows > 100  # the rows did bind: the check is not vacuous
 

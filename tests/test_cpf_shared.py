@@ -5,12 +5,10 @@ h(k+1) >= (1 - beta dt) h(k), checked by exact integration over one tick."""
 from __future__ import annotations
 
 import numpy as np
+from cpf_pairs import BETA, D_S, DT, QP_EPS, decay_gap
 
 from shoal.control.cpf import NeighbourEstimate
 from shoal.control.cpf_shared import shared_command, shared_rate
-
-DT, D_S, BETA = 0.02, 1.0, 10.0
-QP_EPS = 1e-7  # well above piqp's eps_abs = 1e-9 used by solve_qp
 
 
 def est(j: int, x, u, theta: float, x_d, grad) -> NeighbourEstimate:
@@ -41,11 +39,8 @@ def test_two_rates_chosen_at_once_keep_the_pair_decay_bound() -> None:
         th_j = shared_rate(nom_j, p_j, g_j, [est(1, p_i, [0, 0], prev_i, p_i, g_i)],
                            BETA, D_S, prev_j)
         assert not th_i.fallback and not th_j.fallback  # one pair: always feasible
-        h0 = np.hypot(*(p_i - p_j)) - D_S
-        q_i = p_i + DT * g_i * float(th_i.value)
-        q_j = p_j + DT * g_j * float(th_j.value)
-        h1 = np.hypot(*(q_i - q_j)) - D_S
-        worst = min(worst, h1 - (1 - BETA * DT) * h0)
+        worst = min(worst, decay_gap(p_i, g_i * float(th_i.value), p_j,
+                                     g_j * float(th_j.value)))
     assert worst >= -QP_EPS
 
 
@@ -62,9 +57,7 @@ def test_two_commands_chosen_at_once_keep_the_pair_decay_bound() -> None:
                              prev_i).value
         u_j = shared_command(nom_j, x_j, [est(1, x_i, prev_i, 0.0, x_i, [1, 0])], BETA, D_S,
                              prev_j).value
-        h0 = np.hypot(*(x_i - x_j)) - D_S
-        h1 = np.hypot(*(x_i + DT * u_i - x_j - DT * u_j)) - D_S
-        worst = min(worst, h1 - (1 - BETA * DT) * h0)
+        worst = min(worst, decay_gap(x_i, u_i, x_j, u_j))
     assert worst >= -QP_EPS
 
 

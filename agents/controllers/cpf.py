@@ -33,6 +33,7 @@ safety_distance (D_s, shared by the fleet); world.u_max bounds u.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -217,6 +218,27 @@ class CooperativePathFollowing:
                                float(getattr(self.path, "length", math.inf)),
                                radii=[b[1] for b in balls])
 
+    def _pair_filtered(self, outer: CpfSolution, rate: CpfSolution, x: np.ndarray,
+                       x_d: np.ndarray, grad: np.ndarray, inner_nb: list[NeighbourEstimate],
+                       obs: Observation, relaxed: dict[str, float],
+                       command: Callable[[np.ndarray], CpfSolution]
+                       ) -> tuple[float, CpfSolution, CpfSolution, np.ndarray]:
+        """The pair-filtered rate `rate`, the nominal command (4.34) for it and that command
+        through the pair command filter `command`: (theta, outer, inner, u_free), the outer and
+        inner solutions carrying both stages' times and the filters' status."""
+        theta = float(rate.value)
+        nominal = safe_pf_command(x, x_d, grad, theta, inner_nb, self.gains,
+                                  u_prev=self.u_prev, dt=obs.dt)
+        u_free = np.asarray(nominal.value, float)
+        cmd = command(u_free)
+        relaxed["nominal_relaxed"] = float(outer.fallback) + float(nominal.fallback)
+        outer = CpfSolution(rate.value, outer.slack, rate.status, outer.solve_us + rate.solve_us,
+                            outer.active, outer.barrier, rate.fallback)
+        inner = CpfSolution(np.asarray(cmd.value, float), nominal.slack, cmd.status,
+                            nominal.solve_us + cmd.solve_us, nominal.active, nominal.barrier,
+                            cmd.fallback)
+        return theta, outer, inner, u_free
+
     def _update_overtake(self, outer: CpfSolution, priorities: dict[int, int],
                          x_d: np.ndarray, grad: np.ndarray, obs: Observation,
                          estimates: list[NeighbourEstimate]) -> None:
@@ -295,56 +317,37 @@ class CooperativePathFollowing:
         outer = cooperative_rate(self.gamma, x_d, grad, outer_nb, self.gains,
                                  theta_prev=self.theta_prev, dt=obs.dt)
         theta_free = float(outer.value)
+        outer_free = outer  # the gated rate before any pair filter (trapped detection)
         inner = None
         relaxed = {"nominal_relaxed": 0.0}
         if half_d:
             # half pair rows (docs/cpf.md): each vehicle keeps its half of h_dot >= -beta h
             # on estimates of any age; theta = 0 and u = 0 keep them, so they cannot conflict
-            half = half_rate(theta_free, x_d, grad, half_d, self.pair_rate,
+            rate = half_rate(theta_free, x_d, grad, half_d, self.pair_rate,
                              self.gains.safety_distance, self.gains.theta_max)
-            theta = float(half.value)
-            nominal = safe_pf_command(x, x_d, grad, theta, inner_nb, self.gains,
-                                      u_prev=self.u_prev, dt=obs.dt)
-            u_free = np.asarray(nominal.value, float)
-            cmd = half_command(u_free, x, half_x, self.pair_rate, self.gains.safety_distance,
-                               self.gains.u_max)
-            relaxed["nominal_relaxed"] = float(outer.fallback) + float(nominal.fallback)
-            trapped = outer
-            outer = CpfSolution(half.value, outer.slack, half.status,
-                                outer.solve_us + half.solve_us, outer.active, outer.barrier,
-                                half.fallback)
-            inner = CpfSolution(np.asarray(cmd.value, float), nominal.slack, cmd.status,
-                                nominal.solve_us + cmd.solve_us, nominal.active,
-                                nominal.barrier, cmd.fallback)
+            theta, outer, inner, u_free = self._pair_filtered(
+                outer, rate, x, x_d, grad, inner_nb, obs, relaxed,
+                lambda u: half_command(u, x, half_x, self.pair_rate,
+                                       self.gains.safety_distance, self.gains.u_max))
         elif pairs and self.theta_prev is not None and self.u_prev is not None:
             # shared pair rows (docs/cpf.md): the gated QPs give the nominal rate and command
             # (their rows toward higher vehicles only shape it: a nominal without a solution
             # takes its least-violating value and is counted in `nominal_relaxed`); D_s is
             # kept by the pair rows, which the applied values always satisfy unless reported
-            shared = shared_rate(theta_free, x_d, grad, pairs, self.pair_rate,
-                                 self.gains.safety_distance, self.theta_prev)
-            theta = float(shared.value)
-            nominal = safe_pf_command(x, x_d, grad, theta, inner_nb, self.gains,
-                                      u_prev=self.u_prev, dt=obs.dt)
-            u_free = np.asarray(nominal.value, float)
-            cmd = shared_command(u_free, x, pairs, self.pair_rate, self.gains.safety_distance,
-                                 self.u_prev, self.gains.u_max)
-            relaxed["nominal_relaxed"] = float(outer.fallback) + float(nominal.fallback)
-            trapped = outer
-            outer = CpfSolution(shared.value, outer.slack, shared.status,
-                                outer.solve_us + shared.solve_us, outer.active, outer.barrier,
-                                shared.fallback)
-            inner = CpfSolution(np.asarray(cmd.value, float), nominal.slack, cmd.status,
-                                nominal.solve_us + cmd.solve_us, nominal.active,
-                                nominal.barrier, cmd.fallback)
+            rate = shared_rate(theta_free, x_d, grad, pairs, self.pair_rate,
+                               self.gains.safety_distance, self.theta_prev)
+            u_prev = self.u_prev
+            theta, outer, inner, u_free = self._pair_filtered(
+                outer, rate, x, x_d, grad, inner_nb, obs, relaxed,
+                lambda u: shared_command(u, x, pairs, self.pair_rate,
+                                         self.gains.safety_distance, u_prev, self.gains.u_max))
         else:
             theta = theta_free
             inner = safe_pf_command(x, x_d, grad, theta, inner_nb, self.gains,
                                     u_prev=self.u_prev, dt=obs.dt)
             u_free = np.asarray(inner.value, float)
-            trapped = outer
         self.theta_prev, self.u_prev = theta, np.asarray(inner.value, float).copy()
-        self._update_overtake(trapped, priorities, x_d, grad, obs, outer_nb)
+        self._update_overtake(outer_free, priorities, x_d, grad, obs, outer_nb)
         failed = [r.status for r in (outer, inner) if r.status != "solved"]
         report = QPReport(status=failed[0] if failed else "solved",
                           solve_us=outer.solve_us + inner.solve_us,
