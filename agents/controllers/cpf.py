@@ -204,10 +204,10 @@ class CooperativePathFollowing:
 
     def resync_gamma(self, obs: Observation, consensus: float | None) -> float | None:
         """A restarted vehicle's gamma (`OwnResync`): the one closest to the consensus whose
-        virtual point keeps D_s from every neighbour's virtual point (dead-reckoned to now),
-        `separated_gamma`. None (hold and retry) until every vehicle of the scenario has been
-        heard (a neighbour not heard yet could be anywhere on its path), or when no such gamma
-        is found."""
+        virtual point keeps D_s from every point each neighbour's virtual point can be at (its
+        half rows' ball, `_half_pair`), `separated_gamma`. None (hold and retry) until every
+        vehicle of the scenario has been heard (a neighbour not heard yet could be anywhere on
+        its path), or when no such gamma is found."""
         if set(self.paths) - {self.id} - set(obs.neighbours):
             return None
         # each neighbour's virtual point is within r_d of its estimate (the half rows' ball)
@@ -220,24 +220,24 @@ class CooperativePathFollowing:
 
     def _pair_filtered(self, outer: CpfSolution, rate: CpfSolution, x: np.ndarray,
                        x_d: np.ndarray, grad: np.ndarray, inner_nb: list[NeighbourEstimate],
-                       obs: Observation, relaxed: dict[str, float],
-                       command: Callable[[np.ndarray], CpfSolution]
-                       ) -> tuple[float, CpfSolution, CpfSolution, np.ndarray]:
+                       obs: Observation, command: Callable[[np.ndarray], CpfSolution]
+                       ) -> tuple[float, CpfSolution, CpfSolution, np.ndarray, float]:
         """The pair-filtered rate `rate`, the nominal command (4.34) for it and that command
-        through the pair command filter `command`: (theta, outer, inner, u_free), the outer and
-        inner solutions carrying both stages' times and the filters' status."""
+        through the pair command filter `command`: (theta, outer, inner, u_free,
+        nominal_relaxed), the outer and inner solutions carrying both stages' times and the
+        filters' status."""
         theta = float(rate.value)
         nominal = safe_pf_command(x, x_d, grad, theta, inner_nb, self.gains,
                                   u_prev=self.u_prev, dt=obs.dt)
         u_free = np.asarray(nominal.value, float)
         cmd = command(u_free)
-        relaxed["nominal_relaxed"] = float(outer.fallback) + float(nominal.fallback)
+        nominal_relaxed = float(outer.fallback) + float(nominal.fallback)
         outer = CpfSolution(rate.value, outer.slack, rate.status, outer.solve_us + rate.solve_us,
                             outer.active, outer.barrier, rate.fallback)
         inner = CpfSolution(np.asarray(cmd.value, float), nominal.slack, cmd.status,
                             nominal.solve_us + cmd.solve_us, nominal.active, nominal.barrier,
                             cmd.fallback)
-        return theta, outer, inner, u_free
+        return theta, outer, inner, u_free, nominal_relaxed
 
     def _update_overtake(self, outer: CpfSolution, priorities: dict[int, int],
                          x_d: np.ndarray, grad: np.ndarray, obs: Observation,
@@ -325,8 +325,8 @@ class CooperativePathFollowing:
             # on estimates of any age; theta = 0 and u = 0 keep them, so they cannot conflict
             rate = half_rate(theta_free, x_d, grad, half_d, self.pair_rate,
                              self.gains.safety_distance, self.gains.theta_max)
-            theta, outer, inner, u_free = self._pair_filtered(
-                outer, rate, x, x_d, grad, inner_nb, obs, relaxed,
+            theta, outer, inner, u_free, relaxed["nominal_relaxed"] = self._pair_filtered(
+                outer, rate, x, x_d, grad, inner_nb, obs,
                 lambda u: half_command(u, x, half_x, self.pair_rate,
                                        self.gains.safety_distance, self.gains.u_max))
         elif pairs and self.theta_prev is not None and self.u_prev is not None:
@@ -337,8 +337,8 @@ class CooperativePathFollowing:
             rate = shared_rate(theta_free, x_d, grad, pairs, self.pair_rate,
                                self.gains.safety_distance, self.theta_prev)
             u_prev = self.u_prev
-            theta, outer, inner, u_free = self._pair_filtered(
-                outer, rate, x, x_d, grad, inner_nb, obs, relaxed,
+            theta, outer, inner, u_free, relaxed["nominal_relaxed"] = self._pair_filtered(
+                outer, rate, x, x_d, grad, inner_nb, obs,
                 lambda u: shared_command(u, x, pairs, self.pair_rate,
                                          self.gains.safety_distance, u_prev, self.gains.u_max))
         else:
