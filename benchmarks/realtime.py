@@ -3,6 +3,7 @@
 benchmarks/results/realtime.json.
 
     .venv/bin/python -m benchmarks.realtime [--only NAME ...] [--cmpf-duration 60]
+        [--set KEY=VALUE ...]   (passed to every run, e.g. run.realtime_priority=0)
 
 Per run: late commands (the world applied an older command because the tick's had not
 arrived), the 99th percentile of the applied command's age and of the response time (state out
@@ -31,9 +32,11 @@ RUNS = [  # (name, scenario, mode, duration or None for the scenario's own)
 ]
 
 
-def run(scenario: str, mode: str, duration: float | None, out: Path) -> dict:
+def run(scenario: str, mode: str, duration: float | None, out: Path,
+        sets: tuple[str, ...] | list[str] = ()) -> dict:
     args = [sys.executable, "-m", "shoal", "run", str(ROOT / "scenarios" / f"{scenario}.toml"),
-            "--mode", mode, "--out", str(out), "--quiet"]
+            "--mode", mode, "--out", str(out), "--quiet",
+            *(a for x in sets for a in ("--set", x))]
     if duration is not None:
         args += ["--duration", str(duration)]
     proc = subprocess.run(args, capture_output=True, text=True, cwd=ROOT)
@@ -45,7 +48,10 @@ def run(scenario: str, mode: str, duration: float | None, out: Path) -> dict:
     safety = s.get("safety") or {}
     goals = s.get("goals") or {}
     return {"scenario": scenario, "mode": mode, "sim_time_s": s["sim_time_s"],
-            "speed_ratio": s["speed_ratio"], "late_commands": d["late_commands_total"],
+            "speed_ratio": s["speed_ratio"],
+            "fifo_priority": sorted({v for v in d.get("fifo_priority", {}).values()},
+                                    key=lambda v: (v is None, v)),
+            "late_commands": d["late_commands_total"],
             "command_age_p99_ms": worst(d["command_age_p99_ms"]),
             "response_ms_p99": worst(d["response_ms_p99"]),
             "world_overruns": d["world_overruns"],
@@ -62,6 +68,8 @@ def main() -> int:
     ap.add_argument("--only", nargs="*", help="scenario names to run (default: all)")
     ap.add_argument("--cmpf-duration", type=float, default=60.0,
                     help="sim s of the 50-AUV realtime run")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="scenario override for every run (shoal run --set)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "realtime.json")
     args = ap.parse_args()
     load0 = os.getloadavg()[0]
@@ -71,17 +79,18 @@ def main() -> int:
             if args.only and scenario not in args.only:
                 continue
             dur = args.cmpf_duration if duration == "cmpf" else duration
-            rows.append({"run": label, **run(scenario, mode, dur, Path(tmp) / f"r{i}")})
+            rows.append({"run": label, **run(scenario, mode, dur, Path(tmp) / f"r{i}", args.set)})
     load1 = os.getloadavg()[0]
     print(f"load average before / after: {load0:.2f} / {load1:.2f}")
-    cols = ["run", "sim_time_s", "speed_ratio", "late_commands", "command_age_p99_ms",
-            "response_ms_p99", "world_overruns", "wait_timeouts", "violations",
-            "check_lag_max_s", "fallbacks", "goals"]
+    cols = ["run", "sim_time_s", "speed_ratio", "fifo_priority", "late_commands",
+            "command_age_p99_ms", "response_ms_p99", "world_overruns", "wait_timeouts",
+            "violations", "check_lag_max_s", "fallbacks", "goals"]
     print(" | ".join(cols))
     for r in rows:
         print(" | ".join(str(r[c]) for c in cols))
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"load_average": [load0, load1], "runs": rows}, indent=2))
+    args.out.write_text(json.dumps({"load_average": [load0, load1], "set": args.set,
+                                    "runs": rows}, indent=2))
     print(f"written {args.out}")
     return 0
 
