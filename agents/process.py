@@ -388,6 +388,7 @@ def main(node: Node, vid: int) -> int:
     if node.incarnation == 0 and not node.run_until(agent.gates.peers_reachable, PEERS_WAIT_S) \
             and not node.stop.is_set():
         node.wait_timeouts["peers"] += 1  # go on: the path waits are bounded and counted
+    node.enter_realtime()
     agent.run()
     series, extra = agent.outputs()
     node.write_outputs(series, extra)

@@ -1,5 +1,12 @@
+import os
 import signal
 import sys
+
+# One BLAS thread, set before numpy loads: OpenBLAS's worker threads start at import and their
+# caller spin-waits for them, which under SCHED_FIFO was seen to hang a realtime fleet
+# (shoal/runtime/sched.py). Small matrices gain nothing from them either.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 
 def _stopped_in_start_up(signum: int, frame: object) -> None:

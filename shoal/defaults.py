@@ -17,6 +17,8 @@ SECTIONS: dict[str, dict[str, Any]] = {
         "mode": "lockstep",  # or "realtime"
         "seed": 0,
         "lockstep_timeout": 2.0,  # wall s the world waits for a command before the failsafe
+        # realtime: SCHED_FIFO priority of the agents (the world one above); 0: normal scheduler
+        "realtime_priority": 10,
         "steady_fraction": 0.5,  # 'steady' = the last half of the run (summary.json)
     },
     "world": {

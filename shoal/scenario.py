@@ -160,6 +160,10 @@ def _check_run(run: dict[str, Any]) -> None:
         raise ScenarioError("run.physics_rate", "must be an integer multiple of run.control_rate")
     if not 0 <= run["steady_fraction"] < 1:
         raise ScenarioError("run.steady_fraction", "must be in [0, 1)")
+    prio = run["realtime_priority"]
+    if isinstance(prio, bool) or not isinstance(prio, int) or not 0 <= prio <= 98:
+        raise ScenarioError("run.realtime_priority", "expected an integer in 0..98 (the world "
+                            f"takes one more), got {prio!r}")
 
 
 def _check_vehicles(vehicles: list[dict[str, Any]], scenario: dict[str, Any]) -> None:

@@ -374,6 +374,7 @@ def main(node: Node, wait_for: list[str]) -> int:
         node.wait_timeouts["startup"] += 1
         node.write_outputs(None, {"error": "startup timeout"})
         return 1
+    node.enter_realtime()
     world.run_loop()
     series, extra = world.outputs()
     node.write_outputs(series, extra)

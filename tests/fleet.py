@@ -146,3 +146,10 @@ def stop_fleet(bus: Any, run_id: str, proc: subprocess.Popen, source: str = "tes
     finally:
         bus.close()
     return stderr or ""
+
+
+def fifo_allowed() -> bool:
+    """Whether this machine lets a process use SCHED_FIFO (asked in a child, so that the test
+    process keeps its own scheduler)."""
+    code = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"
+    return subprocess.run([sys.executable, "-c", code], capture_output=True).returncode == 0

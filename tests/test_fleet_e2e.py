@@ -7,7 +7,15 @@ import subprocess
 
 import numpy as np
 import pytest
-from fleet import SCENARIOS, fleet_session, run_fleet, run_info, start_fleet, wait_for
+from fleet import (
+    SCENARIOS,
+    fifo_allowed,
+    fleet_session,
+    run_fleet,
+    run_info,
+    start_fleet,
+    wait_for,
+)
 from mcap.reader import make_reader
 
 from proto import Clock, Command, DecodeError, decode
@@ -168,6 +176,15 @@ def test_realtime_mode_follows_the_wall_clock(tmp_path):
     assert s["mode"] == "realtime"
     assert s["speed_ratio"] == pytest.approx(1.0, abs=0.1)
     assert s["wall_time_s"] >= 3.0
+    # the world one above the agents under SCHED_FIFO, where this machine allows it
+    allowed = fifo_allowed()
+    assert s["deadline"]["fifo_priority"] == {
+        "world": 11 if allowed else None,
+        **{f"agent-{i}": 10 if allowed else None for i in (1, 2, 3)}}
+
+
+def test_lockstep_keeps_the_normal_scheduler(default_run):
+    assert set(default_run.summary["deadline"]["fifo_priority"].values()) == {None}
 
 
 def test_commands_answer_every_tick_in_lockstep(default_run):

@@ -48,6 +48,7 @@ import numpy as np
 from proto import DecodeError, Keys, Message, decode, encode, key_class
 from shoal import scenario as scenario_mod
 from shoal.runtime.inbox import take
+from shoal.runtime.sched import apply_realtime_scheduling
 from shoal.runtime.series import SEAL_STRIDE, SeriesLog
 from shoal.runtime.transport import ZenohBus, add_zenoh_arguments, options_from_args
 
@@ -214,6 +215,7 @@ class Node:
         self.wait_timeouts: dict[str, int] = defaultdict(int)  # bounded waits that timed out
         self.received_at = 0.0  # monotonic wall time the message being handled arrived
         self.payload: Any = b""  # the raw payload of the message being handled
+        self.fifo_priority: int | None = None  # `enter_realtime`
         self.bus = ZenohBus(options_from_args(args), block=must_not_drop)
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, lambda *_: self.stop.set())
@@ -378,6 +380,13 @@ class Node:
         gc.freeze()
         self.bus.token(self.keys.alive(self.role, self.ident))
 
+    def enter_realtime(self) -> None:
+        """At the start of the main loop: the world and the agents go under SCHED_FIFO in
+        `--mode realtime` (shoal/runtime/sched.py); a refusal is logged and reported."""
+        self.fifo_priority, note = apply_realtime_scheduling(self.role, self.scenario)
+        if note:
+            print(f"{self.name}: warning: {note}", file=sys.stderr, flush=True)
+
     def close_intake(self) -> None:
         """Stop taking messages (callbacks return at once, as if unsubscribed) and count what
         is still queued as `left_at_stop`: from now on the counters are final."""
@@ -399,7 +408,7 @@ class Node:
         (self.run_dir / "stats").mkdir(parents=True, exist_ok=True)
         stats = {"role": self.role, "id": self.ident, "incarnation": self.incarnation,
                  "cpu_s": time.process_time(), "max_rss_mb": max_rss_mb(),
-                 "wait_timeouts": dict(self.wait_timeouts),
+                 "wait_timeouts": dict(self.wait_timeouts), "fifo_priority": self.fifo_priority,
                  **self.counters.as_dict(), **(extra or {})}
         (self.run_dir / "stats" / f"{self.out_name}.json").write_text(
             json.dumps(stats, indent=1, default=json_default))

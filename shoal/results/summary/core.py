@@ -35,6 +35,10 @@ def timing(d: RunData) -> dict[str, Any]:
     waits = {name: dict(st.get("wait_timeouts", {})) for name, st in sorted(d.stats.items())}
     waits["launcher"] = {**waits.get("launcher", {}), **launcher_wait_timeouts(d)}
     deadline = d.world.get("deadline")
+    if deadline is not None:  # the world and the agents (shoal/runtime/sched.py)
+        deadline = {**deadline, "fifo_priority": {
+            name: st.get("fifo_priority") for name, st in sorted(d.stats.items())
+            if name == "world" or name.startswith("agent")}}
     rss = {name: st["max_rss_mb"] for name, st in sorted(d.stats.items()) if "max_rss_mb" in st}
     return {"lockstep": {"wait_timeouts": {k: v for k, v in waits.items() if v},
                          "wait_timeouts_total": sum(sum(v.values()) for v in waits.values())},
