@@ -33,6 +33,11 @@ from typing import Any
 
 import numpy as np
 
+# at import, not on the first link's first message: numpy loads numpy.random lazily, and that
+# took 7-10 ms of an agent's main loop inside its first ticks (docs/performance.md
+# "Real-time scheduling": every agent at once, so those ticks were late)
+from numpy.random import PCG64, Generator, SeedSequence
+
 from shoal.checks import number as _number
 from shoal.defaults import setting
 from shoal.errors import ScenarioError
@@ -138,10 +143,10 @@ def links_from_scenario(scenario: dict[str, Any]) -> dict[str, Any]:
     return cfg
 
 
-def link_seed(seed: int, link: str) -> np.random.SeedSequence:
+def link_seed(seed: int, link: str) -> SeedSequence:
     """Seed of one link's Generator: the run seed and a stable hash of the link name."""
     digest = hashlib.sha256(link.encode()).digest()
-    return np.random.SeedSequence([int(seed) & 0xFFFFFFFF, int.from_bytes(digest[:8], "little")])
+    return SeedSequence([int(seed) & 0xFFFFFFFF, int.from_bytes(digest[:8], "little")])
 
 
 def hop_loss(d: float, loss: dict[str, Any]) -> float:
@@ -155,7 +160,7 @@ class LinkModel:
 
     def __init__(self, config: dict[str, Any], seed: int, link: str) -> None:
         self.config, self.link = config, link
-        self.rng = np.random.Generator(np.random.PCG64(link_seed(seed, link)))
+        self.rng = Generator(PCG64(link_seed(seed, link)))
         self.bad = False  # Gilbert-Elliott state
         self.sent = self.delivered = self.dropped = 0
         self.overrides = [o for o in config.get("overrides", [])
