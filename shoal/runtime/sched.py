@@ -34,6 +34,8 @@ from __future__ import annotations
 import os
 from typing import Any
 
+from shoal.defaults import setting
+
 # The level above the agents' `run.realtime_priority` that the world takes.
 ROLE_LEVEL = {"world": 1, "agent": 0}
 
@@ -41,9 +43,8 @@ ROLE_LEVEL = {"world": 1, "agent": 0}
 def fifo_priority(role: str, scenario: dict[str, Any]) -> int | None:
     """The SCHED_FIFO priority this process should run at (None: the normal scheduler): only
     the world and the agents, only in realtime, only with `run.realtime_priority` > 0."""
-    run = scenario["run"]
-    base = int(run.get("realtime_priority", 0))
-    if run["mode"] != "realtime" or base <= 0 or role not in ROLE_LEVEL:
+    base = int(setting(scenario, "run.realtime_priority"))
+    if setting(scenario, "run.mode") != "realtime" or base <= 0 or role not in ROLE_LEVEL:
         return None
     return base + ROLE_LEVEL[role]
 
